@@ -34,6 +34,9 @@ pub struct CellBlock {
     pub y: Vec<Real>,
     /// Candidate z coordinates.
     pub z: Vec<Real>,
+    /// Compaction scratch of the density pass: one entry longer than the block, so the
+    /// branch-free compaction may always write one slot past the neighbours found.
+    scratch: Vec<u32>,
 }
 
 impl Default for CellBlock {
@@ -44,6 +47,7 @@ impl Default for CellBlock {
             x: Vec::new(),
             y: Vec::new(),
             z: Vec::new(),
+            scratch: Vec::new(),
         }
     }
 }
@@ -72,6 +76,7 @@ impl CellBlock {
             self.y.push(FAR);
             self.z.push(FAR);
         }
+        self.scratch.resize(self.slots.len() + 1, 0);
     }
 
     /// Forgets the loaded cell (call when positions change).
@@ -84,7 +89,7 @@ impl CellBlock {
     /// $r_k < h$ (itself included) to `out`, in block order. One branch-free SIMD pass
     /// over the candidates (`wide::f32x8`); only the compaction of the mask is scalar.
     #[inline]
-    pub fn poly6_sum_and_neighbours(&self, x_i: Vec3A, h2: Real, out: &mut Vec<u32>) -> Real {
+    pub fn poly6_sum_and_neighbours(&mut self, x_i: Vec3A, h2: Real, out: &mut Vec<u32>) -> Real {
         use wide::f32x8;
         let (xi, yi, zi, h2v) = (
             f32x8::splat(x_i.x),
@@ -93,27 +98,57 @@ impl CellBlock {
             f32x8::splat(h2),
         );
         let mut acc = f32x8::ZERO;
+        // Compaction without a branch per lane and without a call in the loop (a `Vec::push`
+        // may reallocate, which made the compiler spill every SIMD register around it): each
+        // lane's slot is written at the next free place and the count advances by its bit.
+        let buf = &mut self.scratch[..];
+        let mut found = 0usize;
         let chunks = self
             .x
             .chunks_exact(LANES)
             .zip(self.y.chunks_exact(LANES))
-            .zip(self.z.chunks_exact(LANES));
-        for (c, ((xs, ys), zs)) in chunks.enumerate() {
+            .zip(self.z.chunks_exact(LANES))
+            .zip(self.slots.chunks_exact(LANES));
+        for (((xs, ys), zs), slots) in chunks {
             let dx = xi - f32x8::from(<[Real; LANES]>::try_from(xs).unwrap());
             let dy = yi - f32x8::from(<[Real; LANES]>::try_from(ys).unwrap());
             let dz = zi - f32x8::from(<[Real; LANES]>::try_from(zs).unwrap());
             let r2 = dx * dx + dy * dy + dz * dz;
-            let d = (h2v - r2).max(f32x8::ZERO);
+            let d = (h2v - r2).fast_max(f32x8::ZERO);
             acc += d * d * d;
-            let mut mask = r2.simd_lt(h2v).to_bitmask();
-            while mask != 0 {
-                let l = mask.trailing_zeros() as usize;
-                out.push(self.slots[c * LANES + l]);
-                mask &= mask - 1;
+            let mask = r2.simd_lt(h2v).to_bitmask();
+            for (l, &slot) in slots.iter().enumerate() {
+                buf[found] = slot;
+                found += ((mask >> l) & 1) as usize;
             }
         }
+        out.extend_from_slice(&buf[..found]);
         acc.reduce_add()
     }
+}
+
+/// Gathers `LANES` vectors `v[j]` into lane-wise x, y and z (`LANES` = 8): the vectors
+/// are loaded whole (a `Vec3A` is one 16-byte register) and turned into lanes by two 4 x 4
+/// transposes, instead of 24 scalar loads into a buffer that the vector loads then read
+/// back (store forwarding cannot serve a wide load from narrow stores: measured in
+/// docs/performance.md).
+#[inline(always)]
+pub fn gather_lanes(v: &[Vec3A], j: &[usize; LANES]) -> [wide::f32x8; 3] {
+    use wide::{f32x4, f32x8};
+    let row = |k: usize| f32x4::from(v[j[k]].extend(0.0).to_array());
+    let [x0, y0, z0, _] = f32x4::transpose([row(0), row(1), row(2), row(3)]);
+    let [x1, y1, z1, _] = f32x4::transpose([row(4), row(5), row(6), row(7)]);
+    let join = |a: f32x4, b: f32x4| bytemuck::cast::<[f32x4; 2], f32x8>([a, b]);
+    [join(x0, x1), join(y0, y1), join(z0, z1)]
+}
+
+/// Gathers `LANES` scalars `s[j]` into one vector.
+#[inline(always)]
+pub fn gather_scalars(s: &[Real], j: &[usize; LANES]) -> wide::f32x8 {
+    // Written out: `j.map(..)` was not inlined (a call in the loop spills every register).
+    wide::f32x8::from([
+        s[j[0]], s[j[1]], s[j[2]], s[j[3]], s[j[4]], s[j[5]], s[j[6]], s[j[7]],
+    ])
 }
 
 #[cfg(test)]

@@ -16,7 +16,7 @@
 //! bit-identical whatever the number of threads.
 
 use crate::Real;
-use crate::block::{CellBlock, LANES};
+use crate::block::{CellBlock, LANES, gather_lanes, gather_scalars};
 use crate::boundary::BoundaryParticles;
 use crate::container::{BoxFrame, CubeBox};
 use crate::grid::{Grid, gather};
@@ -1195,34 +1195,40 @@ impl ForceContext {
         let (three, seven) = (f32x8::splat(3.0), f32x8::splat(7.0));
         let r_min = f32x8::splat(1e-6 * h);
         let mut acc = [zero; 10];
+        let (xi, yi, zi) = (
+            f32x8::splat(nb.x_i.x),
+            f32x8::splat(nb.x_i.y),
+            f32x8::splat(nb.x_i.z),
+        );
+        let (vxi, vyi, vzi) = (
+            f32x8::splat(nb.v_i.x),
+            f32x8::splat(nb.v_i.y),
+            f32x8::splat(nb.v_i.z),
+        );
+        let (p_i, rho_i) = (f32x8::splat(nb.p_i), f32x8::splat(nb.rho_i));
+        let (half, mass) = (f32x8::splat(0.5), f32x8::splat(self.params.particle_mass));
+        let p_over_rho_i = f32x8::splat(nb.p_i / nb.rho_i);
+        let lane = f32x8::from(std::array::from_fn::<Real, LANES, _>(|l| l as Real));
         for chunk in nb.neighbours.chunks(LANES) {
-            // Gather up to LANES neighbours into lanes; missing lanes sit at distance h
-            // (every kernel is zero there) with zero volume.
-            let mut g = [[0.0 as Real; LANES]; 8];
-            g[0] = [h; LANES];
-            for (l, &j) in chunk.iter().enumerate() {
-                let j = j as usize;
-                let x_ij = nb.x_i - nb.x[j];
-                let dv = nb.v[j] - nb.v_i;
-                let vol = nb.volume[j];
-                g[0][l] = x_ij.x;
-                g[1][l] = x_ij.y;
-                g[2][l] = x_ij.z;
-                g[3][l] = dv.x;
-                g[4][l] = dv.y;
-                g[5][l] = dv.z;
-                g[6][l] = vol;
-                g[7][l] = if TAIT {
-                    // m rho_i (p_i / rho_i^2 + p_j / rho_j^2): Becker & Teschner 2007 eq. (6),
-                    // times rho_i because the sum is divided by rho_i afterwards.
-                    self.params.particle_mass
-                        * (nb.p_i / nb.rho_i
-                            + nb.rho_i * nb.pressure[j] / (nb.density[j] * nb.density[j]))
-                } else {
-                    0.5 * (nb.p_i + nb.pressure[j]) * vol
-                };
-            }
-            let [dx, dy, dz, dvx, dvy, dvz, vol, pv] = g.map(f32x8::from);
+            // Up to LANES neighbours in lanes; missing lanes repeat the first neighbour with
+            // zero weight (their pressure and volume factors are masked to zero).
+            let j: [usize; LANES] =
+                std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(chunk[0]) as usize);
+            let live = lane.simd_lt(f32x8::splat(chunk.len() as Real));
+            let [x, y, z] = gather_lanes(nb.x, &j);
+            let [vx, vy, vz] = gather_lanes(nb.v, &j);
+            let (dx, dy, dz) = (xi - x, yi - y, zi - z);
+            let (dvx, dvy, dvz) = (vx - vxi, vy - vyi, vz - vzi);
+            let vol = gather_scalars(nb.volume, &j) & live;
+            let p_j = gather_scalars(nb.pressure, &j);
+            let pv = if TAIT {
+                // m rho_i (p_i / rho_i^2 + p_j / rho_j^2): Becker & Teschner 2007 eq. (6),
+                // times rho_i because the sum is divided by rho_i afterwards.
+                let rho_j = gather_scalars(nb.density, &j);
+                (mass * (p_over_rho_i + rho_i * p_j / (rho_j * rho_j))) & live
+            } else {
+                half * (p_i + p_j) * vol
+            };
             let r2 = dx * dx + dy * dy + dz * dz;
             let r = r2.sqrt();
             let d = (hv - r).max(zero);
