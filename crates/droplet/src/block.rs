@@ -34,9 +34,9 @@ pub struct CellBlock {
     pub y: Vec<Real>,
     /// Candidate z coordinates.
     pub z: Vec<Real>,
-    /// Compaction scratch of the density pass: one entry longer than the block, so the
-    /// branch-free compaction may always write one slot past the neighbours found.
-    scratch: Vec<u32>,
+    /// Compaction scratch of the density pass (offsets into the block): `LANES` entries
+    /// longer than the block, so each chunk may write all its lanes past those found.
+    scratch: Vec<u16>,
 }
 
 impl Default for CellBlock {
@@ -59,24 +59,31 @@ impl CellBlock {
             return;
         }
         self.cell = cell;
-        self.slots.clear();
-        self.x.clear();
-        self.y.clear();
-        self.z.clear();
-        for range in grid.cell_neighbour_ranges(cell) {
-            let candidates = &positions[range.clone()];
-            self.slots.extend(range.map(|j| j as u32));
-            self.x.extend(candidates.iter().map(|p| p.x));
-            self.y.extend(candidates.iter().map(|p| p.y));
-            self.z.extend(candidates.iter().map(|p| p.z));
+        let ranges = grid.cell_neighbour_ranges(cell);
+        let total: usize = ranges.iter().map(|r| r.len()).sum();
+        let padded = total.next_multiple_of(LANES);
+        for buf in [&mut self.x, &mut self.y, &mut self.z] {
+            buf.resize(padded, FAR);
+            buf[total..].fill(FAR);
         }
-        while !self.x.len().is_multiple_of(LANES) {
-            self.slots.push(0);
-            self.x.push(FAR);
-            self.y.push(FAR);
-            self.z.push(FAR);
+        self.slots.resize(padded, 0);
+        self.slots[total..].fill(0);
+        // One pass per range over slices cut to its length (no capacity checks or bounds
+        // checks in the copy: the `extend` version cost ~22 instructions per candidate).
+        let mut k = 0;
+        for range in ranges {
+            let n = range.len();
+            let source = &positions[range.clone()];
+            let xs = self.x[k..k + n].iter_mut();
+            let ys = self.y[k..k + n].iter_mut();
+            let zs = self.z[k..k + n].iter_mut();
+            let slots = self.slots[k..k + n].iter_mut().zip(range.clone());
+            for ((((p, x), y), z), (slot, j)) in source.iter().zip(xs).zip(ys).zip(zs).zip(slots) {
+                (*x, *y, *z, *slot) = (p.x, p.y, p.z, j as u32);
+            }
+            k += n;
         }
-        self.scratch.resize(self.slots.len() + 1, 0);
+        self.scratch.resize(self.slots.len() + LANES, 0);
     }
 
     /// Forgets the loaded cell (call when positions change).
@@ -87,7 +94,7 @@ impl CellBlock {
     /// For a particle at `x_i`: returns $\sum_k (h^2 - r_k^2)_+^3$ over the block (the poly6
     /// sum without its constant) and appends the slots of the candidates with
     /// $r_k < h$ (itself included) to `out`, in block order. One branch-free SIMD pass
-    /// over the candidates (`wide::f32x8`); only the compaction of the mask is scalar.
+    /// over the candidates (`wide::f32x8`) and a table-driven compaction of each mask.
     #[inline]
     pub fn poly6_sum_and_neighbours(&mut self, x_i: Vec3A, h2: Real, out: &mut Vec<u32>) -> Real {
         use wide::f32x8;
@@ -98,33 +105,84 @@ impl CellBlock {
             f32x8::splat(h2),
         );
         let mut acc = f32x8::ZERO;
-        // Compaction without a branch per lane and without a call in the loop (a `Vec::push`
-        // may reallocate, which made the compiler spill every SIMD register around it): each
-        // lane's slot is written at the next free place and the count advances by its bit.
-        let buf = &mut self.scratch[..];
+        let wide_block = self.slots.len() > usize::from(u16::MAX);
+        // Compaction ("left packing") of the lanes inside h: `PACK[mask]` holds the lane
+        // numbers of the set bits of `mask` as eight u16 in two u64 words, so one chunk's
+        // offsets within the block go out as two 8-byte stores, whatever the mask, and the
+        // count advances by `PACK_COUNT[mask]`. Per-lane compaction (a store and a bit test
+        // per candidate) cost three times the SIMD distance test itself. Blocks too long for
+        // u16 offsets (degenerate, everything in a few cells) take a per-lane loop.
+        let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut self.scratch[..]);
         let mut found = 0usize;
+        let mut base = 0u64;
+        const STEP: u64 = LANES as u64 * 0x0001_0001_0001_0001;
         let chunks = self
             .x
             .chunks_exact(LANES)
             .zip(self.y.chunks_exact(LANES))
-            .zip(self.z.chunks_exact(LANES))
-            .zip(self.slots.chunks_exact(LANES));
-        for (((xs, ys), zs), slots) in chunks {
+            .zip(self.z.chunks_exact(LANES));
+        for (c, ((xs, ys), zs)) in chunks.enumerate() {
             let dx = xi - f32x8::from(<[Real; LANES]>::try_from(xs).unwrap());
             let dy = yi - f32x8::from(<[Real; LANES]>::try_from(ys).unwrap());
             let dz = zi - f32x8::from(<[Real; LANES]>::try_from(zs).unwrap());
             let r2 = dx * dx + dy * dy + dz * dz;
             let d = (h2v - r2).fast_max(f32x8::ZERO);
             acc += d * d * d;
-            let mask = r2.simd_lt(h2v).to_bitmask();
-            for (l, &slot) in slots.iter().enumerate() {
-                buf[found] = slot;
-                found += ((mask >> l) & 1) as usize;
+            let mask = r2.simd_lt(h2v).to_bitmask() as usize & 0xff;
+            if wide_block {
+                let mut m = mask;
+                while m != 0 {
+                    out.push(self.slots[c * LANES + m.trailing_zeros() as usize]);
+                    m &= m - 1;
+                }
+                continue;
             }
+            let [lo, hi] = PACK[mask];
+            bytes[2 * found..2 * found + 8].copy_from_slice(&(lo + base).to_le_bytes());
+            bytes[2 * found + 8..2 * found + 16].copy_from_slice(&(hi + base).to_le_bytes());
+            found += usize::from(PACK_COUNT[mask]);
+            base += STEP;
         }
-        out.extend_from_slice(&buf[..found]);
+        let slots = &self.slots;
+        out.extend(
+            self.scratch[..found]
+                .iter()
+                .map(|&offset| slots[usize::from(offset)]),
+        );
         acc.reduce_add()
     }
+}
+
+/// Left-packing table: for each 8-bit mask, the lane numbers of its set bits in order, as
+/// u16 in two little-endian u64 words (unused places 0). See `poly6_sum_and_neighbours`.
+static PACK: [[u64; 2]; 256] = pack_table();
+
+/// Number of set bits of each 8-bit mask (baseline x86-64 has no `popcnt`).
+static PACK_COUNT: [u8; 256] = {
+    let mut t = [0u8; 256];
+    let mut m = 0;
+    while m < 256 {
+        t[m] = (m as u32).count_ones() as u8;
+        m += 1;
+    }
+    t
+};
+
+const fn pack_table() -> [[u64; 2]; 256] {
+    let mut t = [[0u64; 2]; 256];
+    let mut m = 0;
+    while m < 256 {
+        let (mut lane, mut k) = (0, 0);
+        while lane < 8 {
+            if (m >> lane) & 1 == 1 {
+                t[m][k / 4] |= (lane as u64) << (16 * (k % 4));
+                k += 1;
+            }
+            lane += 1;
+        }
+        m += 1;
+    }
+    t
 }
 
 /// Gathers `LANES` vectors `v[j]` into lane-wise x, y and z (`LANES` = 8): the vectors
@@ -189,6 +247,39 @@ mod tests {
                 .map(|&j| ((h * h - (x - sorted[j as usize]).length_squared()) as f64).powi(3))
                 .sum();
             assert!((lanes - sum).abs() <= 1e-5 * sum, "{lanes} vs {sum}");
+        }
+    }
+
+    #[test]
+    fn blocks_longer_than_u16_offsets_still_find_every_neighbour() {
+        // 70,000 points inside one small cube: one block of more candidates than a u16
+        // offset can address (the per-lane fallback of the compaction).
+        let mut s = 7u64;
+        let mut next = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 40) as Real / (1u64 << 24) as Real
+        };
+        let h = 0.1;
+        let pts: Vec<Vec3A> = (0..70_000)
+            .map(|_| Vec3A::new(next(), next(), next()) * 0.05)
+            .collect();
+        let mut grid = Grid::default();
+        grid.build(&pts, h);
+        let mut sorted = pts.clone();
+        crate::grid::gather(&mut sorted, &mut Vec::new(), grid.permutation());
+        let mut block = CellBlock::default();
+        for i in [0, 12_345, 69_999] {
+            block.load(&grid, &sorted, grid.slot_cell(i));
+            assert!(block.slots.len() > usize::from(u16::MAX));
+            let mut list = Vec::new();
+            block.poly6_sum_and_neighbours(sorted[i], h * h, &mut list);
+            list.sort_unstable();
+            let mut reference = Vec::new();
+            grid.for_each_neighbour(&sorted, sorted[i], |j, _, _| reference.push(j as u32));
+            reference.sort_unstable();
+            assert_eq!(list, reference, "particle {i}");
         }
     }
 }
