@@ -185,6 +185,25 @@ const fn pack_table() -> [[u64; 2]; 256] {
     t
 }
 
+/// Width of the force pass's lanes: 4 (one SSE register). Its ten accumulators then fit
+/// in ten registers; at 8 lanes (two SSE registers each) they spilled to the stack.
+pub const FORCE_LANES: usize = 4;
+
+/// Gathers 4 vectors `v[j]` into lane-wise x, y and z by one 4 x 4 transpose.
+#[inline(always)]
+pub fn gather_lanes4(v: &[Vec3A], j: &[usize; FORCE_LANES]) -> [wide::f32x4; 3] {
+    use wide::f32x4;
+    let row = |k: usize| f32x4::from(v[j[k]].extend(0.0).to_array());
+    let [x, y, z, _] = f32x4::transpose([row(0), row(1), row(2), row(3)]);
+    [x, y, z]
+}
+
+/// Gathers 4 scalars `s[j]` into one vector.
+#[inline(always)]
+pub fn gather_scalars4(s: &[Real], j: &[usize; FORCE_LANES]) -> wide::f32x4 {
+    wide::f32x4::from([s[j[0]], s[j[1]], s[j[2]], s[j[3]]])
+}
+
 /// Gathers `LANES` vectors `v[j]` into lane-wise x, y and z (`LANES` = 8): the vectors
 /// are loaded whole (a `Vec3A` is one 16-byte register) and turned into lanes by two 4 x 4
 /// transposes, instead of 24 scalar loads into a buffer that the vector loads then read

@@ -16,7 +16,7 @@
 //! bit-identical whatever the number of threads.
 
 use crate::Real;
-use crate::block::{CellBlock, LANES, gather_lanes, gather_scalars};
+use crate::block::{CellBlock, FORCE_LANES, gather_lanes4, gather_scalars4};
 use crate::boundary::BoundaryParticles;
 use crate::container::{BoxFrame, CubeBox};
 use crate::grid::{Grid, gather};
@@ -1184,65 +1184,65 @@ impl ForceContext {
         &self,
         nb: &Neighbourhood,
     ) -> [Real; 10] {
-        use wide::f32x8;
+        use wide::f32x4;
         let h = self.params.support_radius;
-        let (hv, h2v) = (f32x8::splat(h), f32x8::splat(h * h));
-        let zero = f32x8::ZERO;
+        let (hv, h2v) = (f32x4::splat(h), f32x4::splat(h * h));
+        let zero = f32x4::ZERO;
         // Kernel constants: spiky gradient, viscosity Laplacian, poly6 gradient.
-        let spiky_grad = f32x8::splat(self.spiky.gradient_factor_norm());
-        let visc_lap = f32x8::splat(self.viscosity_kernel.laplacian_norm());
-        let poly6_grad = f32x8::splat(self.poly6.gradient_norm());
-        let (three, seven) = (f32x8::splat(3.0), f32x8::splat(7.0));
-        let r_min = f32x8::splat(1e-6 * h);
+        let spiky_grad = f32x4::splat(self.spiky.gradient_factor_norm());
+        let visc_lap = f32x4::splat(self.viscosity_kernel.laplacian_norm());
+        let poly6_grad = f32x4::splat(self.poly6.gradient_norm());
+        let (three, seven) = (f32x4::splat(3.0), f32x4::splat(7.0));
+        let r_min = f32x4::splat(1e-6 * h);
         let mut acc = [zero; 10];
         let (xi, yi, zi) = (
-            f32x8::splat(nb.x_i.x),
-            f32x8::splat(nb.x_i.y),
-            f32x8::splat(nb.x_i.z),
+            f32x4::splat(nb.x_i.x),
+            f32x4::splat(nb.x_i.y),
+            f32x4::splat(nb.x_i.z),
         );
         let (vxi, vyi, vzi) = (
-            f32x8::splat(nb.v_i.x),
-            f32x8::splat(nb.v_i.y),
-            f32x8::splat(nb.v_i.z),
+            f32x4::splat(nb.v_i.x),
+            f32x4::splat(nb.v_i.y),
+            f32x4::splat(nb.v_i.z),
         );
-        let (p_i, rho_i) = (f32x8::splat(nb.p_i), f32x8::splat(nb.rho_i));
-        let (half, mass) = (f32x8::splat(0.5), f32x8::splat(self.params.particle_mass));
-        let p_over_rho_i = f32x8::splat(nb.p_i / nb.rho_i);
-        let lane = f32x8::from(std::array::from_fn::<Real, LANES, _>(|l| l as Real));
-        for chunk in nb.neighbours.chunks(LANES) {
-            // Up to LANES neighbours in lanes; missing lanes repeat the first neighbour with
+        let (p_i, rho_i) = (f32x4::splat(nb.p_i), f32x4::splat(nb.rho_i));
+        let (half, mass) = (f32x4::splat(0.5), f32x4::splat(self.params.particle_mass));
+        let p_over_rho_i = f32x4::splat(nb.p_i / nb.rho_i);
+        let lane = f32x4::from(std::array::from_fn::<Real, FORCE_LANES, _>(|l| l as Real));
+        for chunk in nb.neighbours.chunks(FORCE_LANES) {
+            // Up to FORCE_LANES neighbours in lanes; missing lanes repeat the first neighbour with
             // zero weight (their pressure and volume factors are masked to zero).
-            let j: [usize; LANES] =
+            let j: [usize; FORCE_LANES] =
                 std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(chunk[0]) as usize);
-            let live = lane.simd_lt(f32x8::splat(chunk.len() as Real));
-            let [x, y, z] = gather_lanes(nb.x, &j);
-            let [vx, vy, vz] = gather_lanes(nb.v, &j);
+            let live = lane.simd_lt(f32x4::splat(chunk.len() as Real));
+            let [x, y, z] = gather_lanes4(nb.x, &j);
+            let [vx, vy, vz] = gather_lanes4(nb.v, &j);
             let (dx, dy, dz) = (xi - x, yi - y, zi - z);
             let (dvx, dvy, dvz) = (vx - vxi, vy - vyi, vz - vzi);
-            let vol = gather_scalars(nb.volume, &j) & live;
-            let p_j = gather_scalars(nb.pressure, &j);
+            let vol = gather_scalars4(nb.volume, &j) & live;
+            let p_j = gather_scalars4(nb.pressure, &j);
             let pv = if TAIT {
                 // m rho_i (p_i / rho_i^2 + p_j / rho_j^2): Becker & Teschner 2007 eq. (6),
                 // times rho_i because the sum is divided by rho_i afterwards.
-                let rho_j = gather_scalars(nb.density, &j);
+                let rho_j = gather_scalars4(nb.density, &j);
                 (mass * (p_over_rho_i + rho_i * p_j / (rho_j * rho_j))) & live
             } else {
                 half * (p_i + p_j) * vol
             };
             let r2 = dx * dx + dy * dy + dz * dz;
             let r = r2.sqrt();
-            let d = (hv - r).max(zero);
+            let d = (hv - r).fast_max(zero);
             // Seed: -(p_i + p_j)/2 V_j grad W_spiky = -pv * (-45/(pi h^6)) (h - r)^2 / r * x_ij;
             // the self term has x_ij = 0, so r is floored only to keep the product finite.
             // WCSPH: the gradient of poly6, the density kernel, so that the pressure force is
             // the gradient of the energy of the summed density: with the spiky gradient a
             // resting column at mu = 0.5 Pa s boiled at 3.2 m/s r.m.s. (energy pumped in by
             // the mismatch, growing with the sound speed); with poly6, 0.08 m/s.
-            let q = (h2v - r2).max(zero);
+            let q = (h2v - r2).fast_max(zero);
             let g_p = if TAIT {
                 -pv * poly6_grad * q * q
             } else {
-                -pv * spiky_grad * d * d / r.max(r_min)
+                -pv * spiky_grad * d * d / r.fast_max(r_min)
             };
             acc[0] += g_p * dx;
             acc[1] += g_p * dy;
