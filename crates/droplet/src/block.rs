@@ -15,8 +15,11 @@ use crate::Real;
 use crate::grid::Grid;
 use glam::Vec3A;
 
-/// Width of the lane-wise accumulators (f32 lanes of one AVX register; two SSE registers).
-pub const LANES: usize = 8;
+/// Width of the SIMD lanes of both neighbour passes: 4 f32, one SSE register (the
+/// baseline x86-64 target). With 8 lanes (two SSE registers per value) the loops ran out
+/// of the 16 vector registers and spilled (accumulators, splatted coordinates) to the
+/// stack in every iteration; see docs/performance.md.
+pub const LANES: usize = 4;
 
 /// Coordinate used to pad blocks to a multiple of `LANES`: far from any particle, and its
 /// square stays finite in f32.
@@ -94,24 +97,24 @@ impl CellBlock {
     /// For a particle at `x_i`: returns $\sum_k (h^2 - r_k^2)_+^3$ over the block (the poly6
     /// sum without its constant) and appends the slots of the candidates with
     /// $r_k < h$ (itself included) to `out`, in block order. One branch-free SIMD pass
-    /// over the candidates (`wide::f32x8`) and a table-driven compaction of each mask.
+    /// over the candidates (`wide::f32x4`) and a table-driven compaction of each mask.
     #[inline]
     pub fn poly6_sum_and_neighbours(&mut self, x_i: Vec3A, h2: Real, out: &mut Vec<u32>) -> Real {
-        use wide::f32x8;
+        use wide::f32x4;
         let (xi, yi, zi, h2v) = (
-            f32x8::splat(x_i.x),
-            f32x8::splat(x_i.y),
-            f32x8::splat(x_i.z),
-            f32x8::splat(h2),
+            f32x4::splat(x_i.x),
+            f32x4::splat(x_i.y),
+            f32x4::splat(x_i.z),
+            f32x4::splat(h2),
         );
-        let mut acc = f32x8::ZERO;
+        let mut acc = f32x4::ZERO;
         let wide_block = self.slots.len() > usize::from(u16::MAX);
         // Compaction ("left packing") of the lanes inside h: `PACK[mask]` holds the lane
-        // numbers of the set bits of `mask` as eight u16 in two u64 words, so one chunk's
-        // offsets within the block go out as two 8-byte stores, whatever the mask, and the
-        // count advances by `PACK_COUNT[mask]`. Per-lane compaction (a store and a bit test
-        // per candidate) cost three times the SIMD distance test itself. Blocks too long for
-        // u16 offsets (degenerate, everything in a few cells) take a per-lane loop.
+        // numbers of the set bits of `mask` as four u16 in one u64, so one chunk's offsets
+        // within the block go out as one 8-byte store, whatever the mask, and the count
+        // advances by `PACK_COUNT[mask]`. Per-lane compaction (a store and a bit test per
+        // candidate) cost more than the SIMD distance test itself. Blocks too long for u16
+        // offsets (degenerate, everything in a few cells) take a per-lane loop.
         let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut self.scratch[..]);
         let mut found = 0usize;
         let mut base = 0u64;
@@ -122,13 +125,13 @@ impl CellBlock {
             .zip(self.y.chunks_exact(LANES))
             .zip(self.z.chunks_exact(LANES));
         for (c, ((xs, ys), zs)) in chunks.enumerate() {
-            let dx = xi - f32x8::from(<[Real; LANES]>::try_from(xs).unwrap());
-            let dy = yi - f32x8::from(<[Real; LANES]>::try_from(ys).unwrap());
-            let dz = zi - f32x8::from(<[Real; LANES]>::try_from(zs).unwrap());
+            let dx = xi - f32x4::from(<[Real; LANES]>::try_from(xs).unwrap());
+            let dy = yi - f32x4::from(<[Real; LANES]>::try_from(ys).unwrap());
+            let dz = zi - f32x4::from(<[Real; LANES]>::try_from(zs).unwrap());
             let r2 = dx * dx + dy * dy + dz * dz;
-            let d = (h2v - r2).fast_max(f32x8::ZERO);
+            let d = (h2v - r2).fast_max(f32x4::ZERO);
             acc += d * d * d;
-            let mask = r2.simd_lt(h2v).to_bitmask() as usize & 0xff;
+            let mask = r2.simd_lt(h2v).to_bitmask() as usize & 0xf;
             if wide_block {
                 let mut m = mask;
                 while m != 0 {
@@ -137,9 +140,7 @@ impl CellBlock {
                 }
                 continue;
             }
-            let [lo, hi] = PACK[mask];
-            bytes[2 * found..2 * found + 8].copy_from_slice(&(lo + base).to_le_bytes());
-            bytes[2 * found + 8..2 * found + 16].copy_from_slice(&(hi + base).to_le_bytes());
+            bytes[2 * found..2 * found + 8].copy_from_slice(&(PACK[mask] + base).to_le_bytes());
             found += usize::from(PACK_COUNT[mask]);
             base += STEP;
         }
@@ -153,29 +154,16 @@ impl CellBlock {
     }
 }
 
-/// Left-packing table: for each 8-bit mask, the lane numbers of its set bits in order, as
-/// u16 in two little-endian u64 words (unused places 0). See `poly6_sum_and_neighbours`.
-static PACK: [[u64; 2]; 256] = pack_table();
-
-/// Number of set bits of each 8-bit mask (baseline x86-64 has no `popcnt`).
-static PACK_COUNT: [u8; 256] = {
-    let mut t = [0u8; 256];
+/// Left-packing table: for each 4-bit mask, the lane numbers of its set bits in order, as
+/// u16 in one little-endian u64 (unused places 0). See `poly6_sum_and_neighbours`.
+static PACK: [u64; 16] = {
+    let mut t = [0u64; 16];
     let mut m = 0;
-    while m < 256 {
-        t[m] = (m as u32).count_ones() as u8;
-        m += 1;
-    }
-    t
-};
-
-const fn pack_table() -> [[u64; 2]; 256] {
-    let mut t = [[0u64; 2]; 256];
-    let mut m = 0;
-    while m < 256 {
+    while m < 16 {
         let (mut lane, mut k) = (0, 0);
-        while lane < 8 {
+        while lane < 4 {
             if (m >> lane) & 1 == 1 {
-                t[m][k / 4] |= (lane as u64) << (16 * (k % 4));
+                t[m] |= (lane as u64) << (16 * k);
                 k += 1;
             }
             lane += 1;
@@ -183,15 +171,14 @@ const fn pack_table() -> [[u64; 2]; 256] {
         m += 1;
     }
     t
-}
+};
 
-/// Width of the force pass's lanes: 4 (one SSE register). Its ten accumulators then fit
-/// in ten registers; at 8 lanes (two SSE registers each) they spilled to the stack.
-pub const FORCE_LANES: usize = 4;
+/// Number of set bits of each 4-bit mask (baseline x86-64 has no `popcnt`).
+static PACK_COUNT: [u8; 16] = [0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4];
 
 /// Gathers 4 vectors `v[j]` into lane-wise x, y and z by one 4 x 4 transpose.
 #[inline(always)]
-pub fn gather_lanes4(v: &[Vec3A], j: &[usize; FORCE_LANES]) -> [wide::f32x4; 3] {
+pub fn gather_lanes(v: &[Vec3A], j: &[usize; LANES]) -> [wide::f32x4; 3] {
     use wide::f32x4;
     let row = |k: usize| f32x4::from(v[j[k]].extend(0.0).to_array());
     let [x, y, z, _] = f32x4::transpose([row(0), row(1), row(2), row(3)]);
@@ -200,32 +187,8 @@ pub fn gather_lanes4(v: &[Vec3A], j: &[usize; FORCE_LANES]) -> [wide::f32x4; 3] 
 
 /// Gathers 4 scalars `s[j]` into one vector.
 #[inline(always)]
-pub fn gather_scalars4(s: &[Real], j: &[usize; FORCE_LANES]) -> wide::f32x4 {
+pub fn gather_scalars(s: &[Real], j: &[usize; LANES]) -> wide::f32x4 {
     wide::f32x4::from([s[j[0]], s[j[1]], s[j[2]], s[j[3]]])
-}
-
-/// Gathers `LANES` vectors `v[j]` into lane-wise x, y and z (`LANES` = 8): the vectors
-/// are loaded whole (a `Vec3A` is one 16-byte register) and turned into lanes by two 4 x 4
-/// transposes, instead of 24 scalar loads into a buffer that the vector loads then read
-/// back (store forwarding cannot serve a wide load from narrow stores: measured in
-/// docs/performance.md).
-#[inline(always)]
-pub fn gather_lanes(v: &[Vec3A], j: &[usize; LANES]) -> [wide::f32x8; 3] {
-    use wide::{f32x4, f32x8};
-    let row = |k: usize| f32x4::from(v[j[k]].extend(0.0).to_array());
-    let [x0, y0, z0, _] = f32x4::transpose([row(0), row(1), row(2), row(3)]);
-    let [x1, y1, z1, _] = f32x4::transpose([row(4), row(5), row(6), row(7)]);
-    let join = |a: f32x4, b: f32x4| bytemuck::cast::<[f32x4; 2], f32x8>([a, b]);
-    [join(x0, x1), join(y0, y1), join(z0, z1)]
-}
-
-/// Gathers `LANES` scalars `s[j]` into one vector.
-#[inline(always)]
-pub fn gather_scalars(s: &[Real], j: &[usize; LANES]) -> wide::f32x8 {
-    // Written out: `j.map(..)` was not inlined (a call in the loop spills every register).
-    wide::f32x8::from([
-        s[j[0]], s[j[1]], s[j[2]], s[j[3]], s[j[4]], s[j[5]], s[j[6]], s[j[7]],
-    ])
 }
 
 #[cfg(test)]

@@ -16,7 +16,7 @@
 //! bit-identical whatever the number of threads.
 
 use crate::Real;
-use crate::block::{CellBlock, FORCE_LANES, gather_lanes4, gather_scalars4};
+use crate::block::{CellBlock, LANES, gather_lanes, gather_scalars};
 use crate::boundary::BoundaryParticles;
 use crate::container::{BoxFrame, CubeBox};
 use crate::grid::{Grid, gather};
@@ -1208,23 +1208,23 @@ impl ForceContext {
         let (p_i, rho_i) = (f32x4::splat(nb.p_i), f32x4::splat(nb.rho_i));
         let (half, mass) = (f32x4::splat(0.5), f32x4::splat(self.params.particle_mass));
         let p_over_rho_i = f32x4::splat(nb.p_i / nb.rho_i);
-        let lane = f32x4::from(std::array::from_fn::<Real, FORCE_LANES, _>(|l| l as Real));
-        for chunk in nb.neighbours.chunks(FORCE_LANES) {
-            // Up to FORCE_LANES neighbours in lanes; missing lanes repeat the first neighbour with
+        let lane = f32x4::from(std::array::from_fn::<Real, LANES, _>(|l| l as Real));
+        for chunk in nb.neighbours.chunks(LANES) {
+            // Up to LANES neighbours in lanes; missing lanes repeat the first neighbour with
             // zero weight (their pressure and volume factors are masked to zero).
-            let j: [usize; FORCE_LANES] =
+            let j: [usize; LANES] =
                 std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(chunk[0]) as usize);
             let live = lane.simd_lt(f32x4::splat(chunk.len() as Real));
-            let [x, y, z] = gather_lanes4(nb.x, &j);
-            let [vx, vy, vz] = gather_lanes4(nb.v, &j);
+            let [x, y, z] = gather_lanes(nb.x, &j);
+            let [vx, vy, vz] = gather_lanes(nb.v, &j);
             let (dx, dy, dz) = (xi - x, yi - y, zi - z);
             let (dvx, dvy, dvz) = (vx - vxi, vy - vyi, vz - vzi);
-            let vol = gather_scalars4(nb.volume, &j) & live;
-            let p_j = gather_scalars4(nb.pressure, &j);
+            let vol = gather_scalars(nb.volume, &j) & live;
+            let p_j = gather_scalars(nb.pressure, &j);
             let pv = if TAIT {
                 // m rho_i (p_i / rho_i^2 + p_j / rho_j^2): Becker & Teschner 2007 eq. (6),
                 // times rho_i because the sum is divided by rho_i afterwards.
-                let rho_j = gather_scalars4(nb.density, &j);
+                let rho_j = gather_scalars(nb.density, &j);
                 (mass * (p_over_rho_i + rho_i * p_j / (rho_j * rho_j))) & live
             } else {
                 half * (p_i + p_j) * vol
