@@ -100,63 +100,80 @@ impl CellBlock {
     /// over the candidates (`wide::f32x4`) and a table-driven compaction of each mask.
     #[inline]
     pub fn poly6_sum_and_neighbours(&mut self, x_i: Vec3A, h2: Real, out: &mut Vec<u32>) -> Real {
-        use wide::f32x4;
-        let (xi, yi, zi, h2v) = (
-            f32x4::splat(x_i.x),
-            f32x4::splat(x_i.y),
-            f32x4::splat(x_i.z),
-            f32x4::splat(h2),
-        );
-        let mut acc = f32x4::ZERO;
-        let wide_block = self.slots.len() > usize::from(u16::MAX);
         // Compaction ("left packing") of the lanes inside h: `PACK[mask]` holds the lane
         // numbers of the set bits of `mask` as four u16 in one u64, so one chunk's offsets
         // within the block go out as one 8-byte store, whatever the mask, and the count
         // advances by `PACK_COUNT[mask]`. Per-lane compaction (a store and a bit test per
         // candidate) cost more than the SIMD distance test itself. Blocks too long for u16
-        // offsets (degenerate, everything in a few cells) take a per-lane loop.
+        // offsets (degenerate, everything in a few cells) take a per-lane loop; the two
+        // loops are separate so that the fast one contains no call (a possible `Vec::push`
+        // reallocation in the same loop kept the coordinates and pointers on the stack).
+        let (x, y, z, slots) = (&self.x, &self.y, &self.z, &self.slots);
+        if slots.len() > usize::from(u16::MAX) {
+            return scan_block(x, y, z, x_i, h2, |c, mut mask| {
+                while mask != 0 {
+                    out.push(slots[c * LANES + mask.trailing_zeros() as usize]);
+                    mask &= mask - 1;
+                }
+            });
+        }
         let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut self.scratch[..]);
         let mut found = 0usize;
         let mut base = 0u64;
         const STEP: u64 = LANES as u64 * 0x0001_0001_0001_0001;
-        let chunks = self
-            .x
-            .chunks_exact(LANES)
-            .zip(self.y.chunks_exact(LANES))
-            .zip(self.z.chunks_exact(LANES));
-        for (c, ((xs, ys), zs)) in chunks.enumerate() {
-            let dx = xi - f32x4::from(<[Real; LANES]>::try_from(xs).unwrap());
-            let dy = yi - f32x4::from(<[Real; LANES]>::try_from(ys).unwrap());
-            let dz = zi - f32x4::from(<[Real; LANES]>::try_from(zs).unwrap());
-            let r2 = dx * dx + dy * dy + dz * dz;
-            let d = (h2v - r2).fast_max(f32x4::ZERO);
-            acc += d * d * d;
-            let mask = r2.simd_lt(h2v).to_bitmask() as usize & 0xf;
-            if wide_block {
-                let mut m = mask;
-                while m != 0 {
-                    out.push(self.slots[c * LANES + m.trailing_zeros() as usize]);
-                    m &= m - 1;
-                }
-                continue;
-            }
+        let sum = scan_block(x, y, z, x_i, h2, |_, mask| {
             bytes[2 * found..2 * found + 8].copy_from_slice(&(PACK[mask] + base).to_le_bytes());
             found += usize::from(PACK_COUNT[mask]);
             base += STEP;
-        }
-        let slots = &self.slots;
+        });
         out.extend(
             self.scratch[..found]
                 .iter()
                 .map(|&offset| slots[usize::from(offset)]),
         );
-        acc.reduce_add()
+        sum
     }
+}
+
+/// The SIMD pass of [`CellBlock::poly6_sum_and_neighbours`] over padded SoA candidates:
+/// returns $\sum_k (h^2 - r_k^2)_+^3$ and calls `chunk(c, mask)` for each chunk `c` of
+/// `LANES` candidates with the bits of the lanes inside $h$ (`wide::f32x4`).
+#[inline(always)]
+fn scan_block(
+    x: &[Real],
+    y: &[Real],
+    z: &[Real],
+    x_i: Vec3A,
+    h2: Real,
+    mut chunk: impl FnMut(usize, usize),
+) -> Real {
+    use wide::f32x4;
+    let (xi, yi, zi, h2v) = (
+        f32x4::splat(x_i.x),
+        f32x4::splat(x_i.y),
+        f32x4::splat(x_i.z),
+        f32x4::splat(h2),
+    );
+    let mut acc = f32x4::ZERO;
+    let chunks = x
+        .chunks_exact(LANES)
+        .zip(y.chunks_exact(LANES))
+        .zip(z.chunks_exact(LANES));
+    for (c, ((xs, ys), zs)) in chunks.enumerate() {
+        let dx = xi - f32x4::from(<[Real; LANES]>::try_from(xs).unwrap());
+        let dy = yi - f32x4::from(<[Real; LANES]>::try_from(ys).unwrap());
+        let dz = zi - f32x4::from(<[Real; LANES]>::try_from(zs).unwrap());
+        let r2 = dx * dx + dy * dy + dz * dz;
+        let d = (h2v - r2).fast_max(f32x4::ZERO);
+        acc += d * d * d;
+        chunk(c, r2.simd_lt(h2v).to_bitmask() as usize & 0xf);
+    }
+    acc.reduce_add()
 }
 
 /// Left-packing table: for each 4-bit mask, the lane numbers of its set bits in order, as
 /// u16 in one little-endian u64 (unused places 0). See `poly6_sum_and_neighbours`.
-static PACK: [u64; 16] = {
+const PACK: [u64; 16] = {
     let mut t = [0u64; 16];
     let mut m = 0;
     while m < 16 {
@@ -174,7 +191,7 @@ static PACK: [u64; 16] = {
 };
 
 /// Number of set bits of each 4-bit mask (baseline x86-64 has no `popcnt`).
-static PACK_COUNT: [u8; 16] = [0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4];
+const PACK_COUNT: [u8; 16] = [0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4];
 
 /// Gathers 4 vectors `v[j]` into lane-wise x, y and z by one 4 x 4 transpose.
 #[inline(always)]

@@ -134,8 +134,14 @@ impl Grid {
     #[inline(always)]
     fn cell_coords(&self, p: Vec3A) -> [u32; 3] {
         let q = (p - self.origin) * self.inv_cell_size;
-        // `as u32` saturates: negative and NaN give 0.
-        [0, 1, 2].map(|k| (q[k] as u32).min(self.dims[k] - 1))
+        // `as u32` saturates: negative and NaN give 0. Written out: `[0, 1, 2].map(..)` was
+        // a call per particle (not inlined).
+        let [nx, ny, nz] = self.dims;
+        [
+            (q.x as u32).min(nx - 1),
+            (q.y as u32).min(ny - 1),
+            (q.z as u32).min(nz - 1),
+        ]
     }
 
     #[inline(always)]

@@ -1265,7 +1265,12 @@ impl ForceContext {
                 acc[9] += gq * (three * h2v - seven * r2);
             }
         }
-        acc.map(|a| a.reduce_add())
+        // Written out: `[T; N]::map` here was a call per particle (not inlined).
+        let mut sums = [0.0; 10];
+        for (sum, lanes) in sums.iter_mut().zip(acc) {
+            *sum = lanes.reduce_add();
+        }
+        sums
     }
 }
 
