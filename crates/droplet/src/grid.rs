@@ -20,6 +20,9 @@ use crate::Real;
 use glam::Vec3A;
 use std::ops::Range;
 
+/// Smallest piece of the parallel loops of [`Grid::build`] and [`gather`].
+const PAR_MIN: usize = 4096;
+
 /// Uniform grid over the particles' bounding box; see the module docs.
 #[derive(Clone, Debug, Default)]
 pub struct Grid {
@@ -53,14 +56,20 @@ impl Grid {
         assert!(support_radius > 0.0, "support radius must be positive");
         let n = positions.len();
         self.support_radius = support_radius;
-        let (mut lo, mut hi) = (
-            Vec3A::splat(Real::INFINITY),
-            Vec3A::splat(Real::NEG_INFINITY),
-        );
-        for &p in positions {
-            lo = lo.min(p);
-            hi = hi.max(p);
-        }
+        use rayon::prelude::*;
+        // Bounds and cells in parallel (pure per particle, so the result does not depend
+        // on the thread count); the counting sort itself stays serial.
+        let empty = || {
+            (
+                Vec3A::splat(Real::INFINITY),
+                Vec3A::splat(Real::NEG_INFINITY),
+            )
+        };
+        let (mut lo, mut hi) = positions
+            .par_iter()
+            .with_min_len(PAR_MIN)
+            .fold(empty, |(lo, hi), &p| (lo.min(p), hi.max(p)))
+            .reduce(empty, |(a, b), (c, d)| (a.min(c), b.max(d)));
         if n == 0 || !lo.is_finite() || !hi.is_finite() {
             lo = Vec3A::ZERO;
             hi = Vec3A::ZERO;
@@ -84,10 +93,12 @@ impl Grid {
         // Counting sort: histogram, exclusive prefix sum, stable scatter.
         let mut cell_of = std::mem::take(&mut self.cell_of);
         cell_of.clear();
-        cell_of.extend(
+        let grid = &*self;
+        cell_of.par_extend(
             positions
-                .iter()
-                .map(|&p| self.cell_index(self.cell_coords(p))),
+                .par_iter()
+                .with_min_len(PAR_MIN)
+                .map(|&p| grid.cell_index(grid.cell_coords(p))),
         );
         self.cell_of = cell_of;
         self.cell_start.clear();
@@ -244,7 +255,7 @@ pub fn gather<T: Copy + Send + Sync>(data: &mut Vec<T>, scratch: &mut Vec<T>, pe
     scratch.par_extend(
         permutation
             .par_iter()
-            .with_min_len(4096)
+            .with_min_len(PAR_MIN)
             .map(|&k| src[k as usize]),
     );
     std::mem::swap(data, scratch);
