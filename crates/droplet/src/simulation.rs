@@ -760,11 +760,11 @@ impl Simulation {
                 lists.starts.clear();
                 // Keep the list storage close to what the last step needed: a Vec grown by
                 // doubling would hold up to twice the neighbours (measured 352 B/particle of
-                // heap at 100k particles instead of ~250). The first step's guess of 48 per
-                // particle, with a shrink only above 1.5 x the need, had kept ~190 B/particle
-                // of lists for ~130 B used: now a guess of 40 and a shrink above 1.125 x the
-                // need (heap 280 -> 235 B/particle at 98k; peak RSS stayed ~290: memory the
-                // first step's lists freed stays mapped in the allocator).
+                // heap at 100k particles instead of ~250). The first step reserves 40 per
+                // particle (was 48: heap 280 -> 259 B/particle at 98k). A tighter shrink
+                // (above 1.125 x the need instead of 1.5 x) cut the heap to 235 B but raised
+                // the *peak* RSS from ~290 to ~302 B/particle: each shrink allocates the new
+                // storage while the old is still held, and the allocator keeps both mapped.
                 let previous = lists.slots.len();
                 lists.slots.clear();
                 let target = if previous > 0 {
@@ -772,7 +772,7 @@ impl Simulation {
                 } else {
                     rho.len() * 40
                 };
-                if lists.slots.capacity() > target + target / 8 {
+                if lists.slots.capacity() > target + target / 2 {
                     lists.slots.shrink_to(target);
                 }
                 lists.slots.reserve_exact(target);
