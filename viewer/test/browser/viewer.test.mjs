@@ -21,14 +21,18 @@ const artifacts = join(viewerDir, 'test-artifacts');
 const serveBin = process.env.DROPLET_SERVE_BIN ?? join(repo, 'target/release/examples/serve');
 const chromiumPath = process.env.CHROMIUM ?? '/usr/bin/chromium';
 
-// A ball of ~1800 particles in mid-air in a 2 m box: it takes ~0.6 s of simulated time to
-// reach the floor, long enough to measure its fall.
+// A ball of ~1800 particles in mid-air in a 2 m box: it takes ~0.54 s of simulated time to
+// reach the floor, long enough to measure its fall. What counts is wall time: the server
+// steps as fast as it can, and at 4e-4 s per step a faster engine (3.5e6 particle-steps/s,
+// ~0.8 s simulated per second) brought the ball to the floor while the gravity-off test was
+// still measuring it coast (CI saw 2.1 m/s^2 from the floor's push). At 1e-4 s the fall
+// takes ~3 s of wall time on one thread.
 const SCENE = `
 version = 1
 name = "browser test: ball in mid-air"
 [simulation]
 particle_spacing = 0.02
-time_step = 4e-4
+time_step = 1e-4
 [material]
 viscosity = 0.5
 [container]
@@ -238,6 +242,11 @@ test('switching gravity off in the UI is seen by the server and the fall stops a
   mark = await droplet('d.history.length');
   const coasting = await collect(mark, (h) => h.generation === gen && h.mode === 'off');
   const after = fitQuadratic(coasting);
+  // The floor is at -1 m; the ball (radius 0.15 m) must still be in the air.
+  assert.ok(
+    coasting.every((p) => p.y > -0.8),
+    `the ball reached the floor while coasting (centre at ${coasting.at(-1).y.toFixed(3)} m): the measurement is void`,
+  );
   await page.screenshot({ path: join(artifacts, 'gravity-off.png') });
   assert.ok(
     Math.abs(after.a) < 1.5,
