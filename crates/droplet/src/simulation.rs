@@ -1192,11 +1192,11 @@ impl ForceContext {
         let h = self.params.support_radius;
         let (hv, h2v) = (f32x4::splat(h), f32x4::splat(h * h));
         let zero = f32x4::ZERO;
-        // Kernel constants: spiky gradient, viscosity Laplacian, poly6 gradient.
-        let spiky_grad = f32x4::splat(self.spiky.gradient_factor_norm());
-        let visc_lap = f32x4::splat(self.viscosity_kernel.laplacian_norm());
-        let poly6_grad = f32x4::splat(self.poly6.gradient_norm());
-        let (three, seven) = (f32x4::splat(3.0), f32x4::splat(7.0));
+        // The kernels' constant factors (spiky gradient, viscosity Laplacian, poly6
+        // gradient, the seed's 1/2) multiply the finished sums, not every term: fewer
+        // registers and multiplications in the loop (its 10 accumulators, the particle's
+        // position and velocity and the constants did not fit in 16 SSE registers).
+        let (three_h2, seven) = (f32x4::splat(3.0 * h * h), f32x4::splat(7.0));
         let r_min = f32x4::splat(1e-6 * h);
         let mut acc = [zero; 10];
         let (xi, yi, zi) = (
@@ -1210,28 +1210,38 @@ impl ForceContext {
             f32x4::splat(nb.v_i.z),
         );
         let (p_i, rho_i) = (f32x4::splat(nb.p_i), f32x4::splat(nb.rho_i));
-        let (half, mass) = (f32x4::splat(0.5), f32x4::splat(self.params.particle_mass));
+        let mass = f32x4::splat(self.params.particle_mass);
         let p_over_rho_i = f32x4::splat(nb.p_i / nb.rho_i);
         let lane = f32x4::from(std::array::from_fn::<Real, LANES, _>(|l| l as Real));
+        // All per-particle arrays have the same length; cut to one length so that one bounds
+        // check per neighbour index serves all the gathers.
+        let len = nb.x.len();
+        let (x, v, volume, pressure, density) = (
+            &nb.x[..len],
+            &nb.v[..len],
+            &nb.volume[..len],
+            &nb.pressure[..len],
+            &nb.density[..len],
+        );
         for chunk in nb.neighbours.chunks(LANES) {
             // Up to LANES neighbours in lanes; missing lanes repeat the first neighbour with
             // zero weight (their pressure and volume factors are masked to zero).
             let j: [usize; LANES] =
                 std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(chunk[0]) as usize);
             let live = lane.simd_lt(f32x4::splat(chunk.len() as Real));
-            let [x, y, z] = gather_lanes(nb.x, &j);
-            let [vx, vy, vz] = gather_lanes(nb.v, &j);
-            let (dx, dy, dz) = (xi - x, yi - y, zi - z);
-            let (dvx, dvy, dvz) = (vx - vxi, vy - vyi, vz - vzi);
-            let vol = gather_scalars(nb.volume, &j) & live;
-            let p_j = gather_scalars(nb.pressure, &j);
+            let [xj, yj, zj] = gather_lanes(x, &j);
+            let [vxj, vyj, vzj] = gather_lanes(v, &j);
+            let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
+            let (dvx, dvy, dvz) = (vxj - vxi, vyj - vyi, vzj - vzi);
+            let vol = gather_scalars(volume, &j) & live;
+            let p_j = gather_scalars(pressure, &j);
             let pv = if TAIT {
                 // m rho_i (p_i / rho_i^2 + p_j / rho_j^2): Becker & Teschner 2007 eq. (6),
                 // times rho_i because the sum is divided by rho_i afterwards.
-                let rho_j = gather_scalars(nb.density, &j);
+                let rho_j = gather_scalars(density, &j);
                 (mass * (p_over_rho_i + rho_i * p_j / (rho_j * rho_j))) & live
             } else {
-                half * (p_i + p_j) * vol
+                (p_i + p_j) * vol
             };
             let r2 = dx * dx + dy * dy + dz * dz;
             let r = r2.sqrt();
@@ -1244,35 +1254,57 @@ impl ForceContext {
             // the mismatch, growing with the sound speed); with poly6, 0.08 m/s.
             let q = (h2v - r2).fast_max(zero);
             let g_p = if TAIT {
-                -pv * poly6_grad * q * q
+                pv * q * q
             } else {
-                -pv * spiky_grad * d * d / r.fast_max(r_min)
+                pv * d * d / r.fast_max(r_min)
             };
             acc[0] += g_p * dx;
             acc[1] += g_p * dy;
             acc[2] += g_p * dz;
             let lap_v = if POLY6_VISCOSITY {
-                poly6_grad * q * (three * h2v - seven * r2)
+                q * (three_h2 - seven * r2)
             } else {
-                visc_lap * d
+                d
             };
             let w_v = vol * lap_v;
             acc[3] += w_v * dvx;
             acc[4] += w_v * dvy;
             acc[5] += w_v * dvz;
             if TENSION {
-                let gq = vol * poly6_grad * q;
+                let gq = vol * q;
                 let w_n = gq * q;
                 acc[6] += w_n * dx;
                 acc[7] += w_n * dy;
                 acc[8] += w_n * dz;
-                acc[9] += gq * (three * h2v - seven * r2);
+                acc[9] += gq * (three_h2 - seven * r2);
             }
         }
-        // Written out: `[T; N]::map` here was a call per particle (not inlined).
+        let poly6_grad = self.poly6.gradient_norm();
+        let pressure_factor = if TAIT {
+            -poly6_grad
+        } else {
+            -0.5 * self.spiky.gradient_factor_norm()
+        };
+        let viscosity_factor = if POLY6_VISCOSITY {
+            poly6_grad
+        } else {
+            self.viscosity_kernel.laplacian_norm()
+        };
+        let factors = [
+            pressure_factor,
+            pressure_factor,
+            pressure_factor,
+            viscosity_factor,
+            viscosity_factor,
+            viscosity_factor,
+            poly6_grad,
+            poly6_grad,
+            poly6_grad,
+            poly6_grad,
+        ];
         let mut sums = [0.0; 10];
-        for (sum, lanes) in sums.iter_mut().zip(acc) {
-            *sum = lanes.reduce_add();
+        for ((sum, lanes), factor) in sums.iter_mut().zip(acc).zip(factors) {
+            *sum = factor * lanes.reduce_add();
         }
         sums
     }
