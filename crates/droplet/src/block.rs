@@ -212,23 +212,30 @@ pub fn gather_scalars(s: &[Real], j: &[usize; LANES]) -> wide::f32x4 {
 mod tests {
     use super::*;
 
-    #[test]
-    fn blocks_hold_every_neighbour_of_every_particle_of_the_cell() {
-        let mut s = 99u64;
+    /// `n` pseudo-random points in the cube `[0, scale)^3` (a fixed LCG), binned and sorted
+    /// into cell order: `(grid, sorted points)`.
+    fn sorted_points(seed: u64, n: usize, scale: Real, h: Real) -> (Grid, Vec<Vec3A>) {
+        let mut s = seed;
         let mut next = move || {
             s = s
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             (s >> 40) as Real / (1u64 << 24) as Real
         };
-        let pts: Vec<Vec3A> = (0..3000)
-            .map(|_| Vec3A::new(next(), next(), next()))
+        let pts: Vec<Vec3A> = (0..n)
+            .map(|_| Vec3A::new(next(), next(), next()) * scale)
             .collect();
-        let h = 0.08;
         let mut grid = Grid::default();
         grid.build(&pts, h);
-        let mut sorted = pts.clone();
+        let mut sorted = pts;
         crate::grid::gather(&mut sorted, &mut Vec::new(), grid.permutation());
+        (grid, sorted)
+    }
+
+    #[test]
+    fn blocks_hold_every_neighbour_of_every_particle_of_the_cell() {
+        let h = 0.08;
+        let (grid, sorted) = sorted_points(99, 3000, 1.0, h);
         let mut block = CellBlock::default();
         let mut list = Vec::new();
         for (i, &x) in sorted.iter().enumerate() {
@@ -253,21 +260,8 @@ mod tests {
     fn blocks_longer_than_u16_offsets_still_find_every_neighbour() {
         // 70,000 points inside one small cube: one block of more candidates than a u16
         // offset can address (the per-lane fallback of the compaction).
-        let mut s = 7u64;
-        let mut next = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 40) as Real / (1u64 << 24) as Real
-        };
         let h = 0.1;
-        let pts: Vec<Vec3A> = (0..70_000)
-            .map(|_| Vec3A::new(next(), next(), next()) * 0.05)
-            .collect();
-        let mut grid = Grid::default();
-        grid.build(&pts, h);
-        let mut sorted = pts.clone();
-        crate::grid::gather(&mut sorted, &mut Vec::new(), grid.permutation());
+        let (grid, sorted) = sorted_points(7, 70_000, 0.05, h);
         let mut block = CellBlock::default();
         for i in [0, 12_345, 69_999] {
             block.load(&grid, &sorted, grid.slot_cell(i));
