@@ -6,7 +6,6 @@ Run by `DROPLET_TEST_BLENDER=1 scripts/test.sh` (downloads bpy, about 370 MB, in
 target/bpyenv); not part of the default suite.
 """
 
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -16,22 +15,9 @@ import bmesh  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools" / "blender"))
 import import_sequence  # noqa: E402
+from common import run, water_block_scene  # noqa: E402
 
-SCENE = """version = 1
-[simulation]
-particle_spacing = 0.03
-time_step = 4e-4
-[output]
-frames_per_second = 50
-[[fluid]]
-shape = "box"
-min = [-0.5, -0.5, -0.5]
-max = [-0.2, 0.0, 0.0]
-"""
-
-
-def run(*args):
-    subprocess.run([str(a) for a in args], check=True, stdout=subprocess.DEVNULL)
+SCENE = water_block_scene(frames_per_second=50)
 
 
 def ply_counts(path):

@@ -5,7 +5,6 @@ Usage: python tests/python/readback.py path/to/droplet
 Run by scripts/test.sh in a virtual environment with `vtk` and `plyfile`.
 """
 
-import subprocess
 import sys
 import tempfile
 import xml.etree.ElementTree as ET
@@ -13,20 +12,9 @@ from pathlib import Path
 
 import plyfile
 import vtk
+from common import run, water_block_scene
 
-SCENE = """version = 1
-[simulation]
-particle_spacing = 0.03
-time_step = 4e-4
-[[fluid]]
-shape = "box"
-min = [-0.5, -0.5, -0.5]
-max = [-0.2, 0.0, 0.0]
-"""
-
-
-def run(*args):
-    subprocess.run([str(a) for a in args], check=True, stdout=subprocess.DEVNULL)
+SCENE = water_block_scene()
 
 
 def main():
