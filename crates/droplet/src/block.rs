@@ -1,15 +1,17 @@
-//! Neighbour blocks: the candidate neighbours of one grid cell, copied into contiguous
-//! structure-of-arrays buffers so that the neighbour loops of all particles of that cell
-//! run over plain `f32` slices the compiler can vectorise.
+//! Neighbour blocks: the candidate neighbours of one grid bin (a cell's half along x, see
+//! `grid`), copied into contiguous structure-of-arrays buffers so that the neighbour loops
+//! of all particles of that bin run over plain `f32` slices the compiler can vectorise.
 //!
 //! Why (measured, see docs/performance.md): iterating the 27 cells per particle with a
 //! branch per candidate spent most of its time on mispredicted `r < h` tests (only ~12 % of
-//! the candidates are neighbours). A block is built once per cell and shared by the ~8-10
-//! particles of that cell. The density pass runs branch-free in `LANES`-wide SIMD over the
+//! the candidates are neighbours). A block is built once per bin and shared by the ~4-5
+//! particles of that bin. The density pass runs branch-free in `LANES`-wide SIMD over the
 //! block and records each particle's true neighbours, which the force pass reuses (cached
-//! neighbour lists). Dropping candidates farther than `h` from the cell's box when the
-//! block is built shortens the SIMD loop by a quarter but cost as many instructions as it
-//! saved (callgrind: 1.101e9 vs 1.092e9 for the same run), so blocks hold all 27 cells.
+//! neighbour lists). Blocks per bin instead of per cell hold 2.5 cells per row instead of
+//! 3 (the far half of one side cell cannot be in range), which costs a second block copy
+//! per cell and saves a sixth of the SIMD tests. Dropping candidates farther than `h`
+//! from the cell's box when the block is built shortened the SIMD loop by a quarter but
+//! cost as many instructions as it saved (callgrind: 1.101e9 vs 1.092e9 for the same run).
 
 use crate::Real;
 use crate::grid::Grid;
@@ -21,14 +23,21 @@ use glam::Vec3A;
 /// stack in every iteration; see docs/performance.md.
 pub const LANES: usize = 4;
 
+/// Largest block the compaction's u16 offsets address (`2 * OFFSETS` is also the byte
+/// mask of its stores, so it is one less than a power of two).
+const OFFSETS: usize = u16::MAX as usize;
+
+/// Length of the compaction scratch: every offset and `LANES` more.
+const SCRATCH: usize = OFFSETS + 1 + LANES;
+
 /// Coordinate used to pad blocks to a multiple of `LANES`: far from any particle, and its
 /// square stays finite in f32.
 const FAR: Real = 1.0e15;
 
-/// Candidate neighbours of one cell; see the module docs.
+/// Candidate neighbours of one grid bin; see the module docs.
 #[derive(Clone, Debug)]
 pub struct CellBlock {
-    cell: u32,
+    bin: u32,
     /// Slot of each candidate (padding entries repeat slot 0 and are never neighbours).
     pub slots: Vec<u32>,
     /// Candidate x coordinates, padded to a multiple of `LANES`.
@@ -37,15 +46,16 @@ pub struct CellBlock {
     pub y: Vec<Real>,
     /// Candidate z coordinates.
     pub z: Vec<Real>,
-    /// Compaction scratch of the density pass (offsets into the block): `LANES` entries
-    /// longer than the block, so each chunk may write all its lanes past those found.
+    /// Compaction scratch of the density pass (offsets into the block): room for every
+    /// u16 offset and `LANES` more, so each chunk may write all its lanes past those found.
+    /// Allocated on first use (128 KiB, of which only the pages in use are touched).
     scratch: Vec<u16>,
 }
 
 impl Default for CellBlock {
     fn default() -> Self {
         Self {
-            cell: u32::MAX,
+            bin: u32::MAX,
             slots: Vec::new(),
             x: Vec::new(),
             y: Vec::new(),
@@ -56,42 +66,79 @@ impl Default for CellBlock {
 }
 
 impl CellBlock {
-    /// Makes this block hold the candidates of `cell` (no-op if it already does).
-    pub fn load(&mut self, grid: &Grid, positions: &[Vec3A], cell: u32) {
-        if cell == self.cell {
+    /// Makes this block hold the candidates of grid bin `bin` (no-op if it already does).
+    pub fn load(&mut self, grid: &Grid, positions: &[Vec3A], bin: u32) {
+        if bin == self.bin {
             return;
         }
-        self.cell = cell;
-        let ranges = grid.cell_neighbour_ranges(cell);
+        self.bin = bin;
+        let ranges = grid.bin_neighbour_ranges(bin);
         let total: usize = ranges.iter().map(|r| r.len()).sum();
         let padded = total.next_multiple_of(LANES);
+        // Whole chunks of `LANES` are copied, past each range's end where the positions
+        // allow (the next range, or the padding, overwrites the extra entries), so the
+        // buffers have one chunk of room beyond the padded length until the end.
+        let room = padded + LANES;
         for buf in [&mut self.x, &mut self.y, &mut self.z] {
-            buf.resize(padded, FAR);
-            buf[total..].fill(FAR);
+            buf.resize(room, FAR);
         }
-        self.slots.resize(padded, 0);
-        self.slots[total..].fill(0);
-        // One pass per range over slices cut to its length (no capacity checks or bounds
-        // checks in the copy: the `extend` version cost ~22 instructions per candidate).
+        self.slots.resize(room, 0);
         let mut k = 0;
         for range in ranges {
             let n = range.len();
-            let source = &positions[range.clone()];
-            let xs = self.x[k..k + n].iter_mut();
-            let ys = self.y[k..k + n].iter_mut();
-            let zs = self.z[k..k + n].iter_mut();
-            let slots = self.slots[k..k + n].iter_mut().zip(range.clone());
-            for ((((p, x), y), z), (slot, j)) in source.iter().zip(xs).zip(ys).zip(zs).zip(slots) {
-                (*x, *y, *z, *slot) = (p.x, p.y, p.z, j as u32);
+            let whole = if range.start + n.next_multiple_of(LANES) <= positions.len() {
+                n.next_multiple_of(LANES)
+            } else {
+                n - n % LANES
+            };
+            self.copy_chunks(&positions[range.start..range.start + whole], k, range.start);
+            // What the whole chunks left (nothing when they ran past the end).
+            let tail = (range.start + whole).min(range.end)..range.end;
+            for (j, p) in tail.clone().zip(&positions[tail]) {
+                let at = k + j - range.start;
+                (self.x[at], self.y[at], self.z[at], self.slots[at]) = (p.x, p.y, p.z, j as u32);
             }
             k += n;
         }
-        self.scratch.resize(self.slots.len() + LANES, 0);
+        for buf in [&mut self.x, &mut self.y, &mut self.z] {
+            buf[total..padded].fill(FAR);
+            buf.truncate(padded);
+        }
+        self.slots[total..padded].fill(0);
+        self.slots.truncate(padded);
+        if self.slots.len() <= OFFSETS && self.scratch.len() != SCRATCH {
+            self.scratch = vec![0; SCRATCH];
+        }
     }
 
-    /// Forgets the loaded cell (call when positions change).
+    /// Copies `source` (a whole number of chunks, whose first slot is `first_slot`) into the
+    /// buffers from entry `at` on: each chunk of 4 positions is one 4 x 4 transpose and
+    /// four vector stores (the scalar copy cost ~10 instructions per candidate, and a
+    /// scalar remainder of up to 4 per range).
+    #[inline(always)]
+    fn copy_chunks(&mut self, source: &[Vec3A], at: usize, first_slot: usize) {
+        use wide::{f32x4, u32x4};
+        let m = source.len();
+        let iota = u32x4::from([0, 1, 2, 3]);
+        let xs = self.x[at..at + m].chunks_exact_mut(LANES);
+        let ys = self.y[at..at + m].chunks_exact_mut(LANES);
+        let zs = self.z[at..at + m].chunks_exact_mut(LANES);
+        let slots = self.slots[at..at + m].chunks_exact_mut(LANES);
+        let rows = source.chunks_exact(LANES);
+        for (c, ((((p, x), y), z), s)) in rows.zip(xs).zip(ys).zip(zs).zip(slots).enumerate() {
+            let row = |k: usize| f32x4::from(p[k].extend(0.0).to_array());
+            let [px, py, pz, _] = f32x4::transpose([row(0), row(1), row(2), row(3)]);
+            x.copy_from_slice(&px.to_array());
+            y.copy_from_slice(&py.to_array());
+            z.copy_from_slice(&pz.to_array());
+            let slot = u32x4::splat((first_slot + c * LANES) as u32) + iota;
+            s.copy_from_slice(&slot.to_array());
+        }
+    }
+
+    /// Forgets the loaded bin (call when positions change).
     pub fn invalidate(&mut self) {
-        self.cell = u32::MAX;
+        self.bin = u32::MAX;
     }
 
     /// For a particle at `x_i`: returns $\sum_k (h^2 - r_k^2)_+^3$ over the block (the poly6
@@ -109,7 +156,7 @@ impl CellBlock {
         // loops are separate so that the fast one contains no call (a possible `Vec::push`
         // reallocation in the same loop kept the coordinates and pointers on the stack).
         let (x, y, z, slots) = (&self.x, &self.y, &self.z, &self.slots);
-        if slots.len() > usize::from(u16::MAX) {
+        if slots.len() > OFFSETS {
             return scan_block(x, y, z, x_i, h2, |c, mut mask| {
                 while mask != 0 {
                     out.push(slots[c * LANES + mask.trailing_zeros() as usize]);
@@ -117,12 +164,18 @@ impl CellBlock {
                 }
             });
         }
-        let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut self.scratch[..]);
+        // A fixed-size array and a masked index (the mask never changes it: `found` counts
+        // candidates of a block of at most `OFFSETS`) let the compiler see that every
+        // 8-byte store is in bounds: the bounds check was 6 of the loop's 41 instructions.
+        let bytes: &mut [u8; 2 * SCRATCH] = bytemuck::cast_slice_mut(&mut self.scratch[..])
+            .try_into()
+            .expect("scratch allocated by load");
         let mut found = 0usize;
         let mut base = 0u64;
         const STEP: u64 = LANES as u64 * 0x0001_0001_0001_0001;
         let sum = scan_block(x, y, z, x_i, h2, |_, mask| {
-            bytes[2 * found..2 * found + 8].copy_from_slice(&(PACK[mask] + base).to_le_bytes());
+            let at = (2 * found) & (2 * OFFSETS);
+            bytes[at..at + 8].copy_from_slice(&(PACK[mask] + base).to_le_bytes());
             found += usize::from(PACK_COUNT[mask]);
             base += STEP;
         });
@@ -212,8 +265,16 @@ pub fn gather_scalars(s: &[Real], j: &[usize; LANES]) -> wide::f32x4 {
 mod tests {
     use super::*;
 
-    /// `n` pseudo-random points in the cube `[0, scale)^3` (a fixed LCG), binned and sorted
-    /// into cell order: `(grid, sorted points)`.
+    /// `points` binned and sorted into cell order: `(grid, sorted points)`.
+    fn sorted(points: Vec<Vec3A>, h: Real) -> (Grid, Vec<Vec3A>) {
+        let mut grid = Grid::default();
+        grid.build(&points, h);
+        let mut sorted = points;
+        crate::grid::gather(&mut sorted, &mut Vec::new(), grid.permutation());
+        (grid, sorted)
+    }
+
+    /// `n` pseudo-random points in the cube `[0, scale)^3` (a fixed LCG), sorted.
     fn sorted_points(seed: u64, n: usize, scale: Real, h: Real) -> (Grid, Vec<Vec3A>) {
         let mut s = seed;
         let mut next = move || {
@@ -222,38 +283,68 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             (s >> 40) as Real / (1u64 << 24) as Real
         };
-        let pts: Vec<Vec3A> = (0..n)
+        let pts = (0..n)
             .map(|_| Vec3A::new(next(), next(), next()) * scale)
             .collect();
-        let mut grid = Grid::default();
-        grid.build(&pts, h);
-        let mut sorted = pts;
-        crate::grid::gather(&mut sorted, &mut Vec::new(), grid.permutation());
-        (grid, sorted)
+        sorted(pts, h)
     }
 
-    #[test]
-    fn blocks_hold_every_neighbour_of_every_particle_of_the_cell() {
-        let h = 0.08;
-        let (grid, sorted) = sorted_points(99, 3000, 1.0, h);
+    /// Every particle's block finds exactly its neighbours of the full 27-cell search, and
+    /// the poly6 sum over them. Returns the largest block and the largest 27-cell candidate
+    /// count seen.
+    fn assert_blocks_match(grid: &Grid, sorted: &[Vec3A], h: Real) -> (usize, usize) {
         let mut block = CellBlock::default();
         let mut list = Vec::new();
+        let (mut largest_block, mut largest_27) = (0, 0);
         for (i, &x) in sorted.iter().enumerate() {
-            block.load(&grid, &sorted, grid.slot_cell(i));
+            block.load(grid, sorted, grid.slot_bin(i));
             list.clear();
             let lanes = block.poly6_sum_and_neighbours(x, h * h, &mut list) as f64;
             let mut from_block = list.clone();
             from_block.sort_unstable();
             let mut reference = Vec::new();
-            grid.for_each_neighbour(&sorted, x, |j, _, _| reference.push(j as u32));
+            grid.for_each_neighbour(sorted, x, |j, _, _| reference.push(j as u32));
             reference.sort_unstable();
-            assert_eq!(from_block, reference, "particle {i}");
+            assert_eq!(from_block, reference, "particle {i} at {x}");
             let sum: f64 = reference
                 .iter()
                 .map(|&j| ((h * h - (x - sorted[j as usize]).length_squared()) as f64).powi(3))
                 .sum();
             assert!((lanes - sum).abs() <= 1e-5 * sum, "{lanes} vs {sum}");
+            largest_block = largest_block.max(block.slots.len());
+            let all: usize = grid.neighbour_ranges(x).iter().map(|r| r.len()).sum();
+            largest_27 = largest_27.max(all);
         }
+        (largest_block, largest_27)
+    }
+
+    #[test]
+    fn blocks_hold_every_neighbour_of_every_particle_of_the_bin() {
+        let h = 0.08;
+        let (grid, sorted) = sorted_points(99, 3000, 1.0, h);
+        assert_blocks_match(&grid, &sorted, h);
+    }
+
+    #[test]
+    fn half_cell_blocks_are_exact_on_the_half_planes_and_smaller() {
+        // A lattice at a quarter of the cell edge: points on the cell faces, on the planes
+        // that split the cells into halves, and pairs at exactly h along x.
+        let h = 0.125;
+        let mut pts = Vec::new();
+        for i in 0..16 {
+            for j in 0..8 {
+                for k in 0..8 {
+                    pts.push(Vec3A::new(i as Real, j as Real, k as Real) * (0.25 * h));
+                }
+            }
+        }
+        let (grid, sorted) = sorted(pts, h);
+        let (largest_block, largest_27) = assert_blocks_match(&grid, &sorted, h);
+        // Interior blocks leave out half of one of the three cells of each row.
+        assert!(
+            (largest_block as f64) <= 2.5 / 3.0 * largest_27 as f64 + LANES as f64,
+            "{largest_block} vs {largest_27}"
+        );
     }
 
     #[test]
@@ -264,7 +355,7 @@ mod tests {
         let (grid, sorted) = sorted_points(7, 70_000, 0.05, h);
         let mut block = CellBlock::default();
         for i in [0, 12_345, 69_999] {
-            block.load(&grid, &sorted, grid.slot_cell(i));
+            block.load(&grid, &sorted, grid.slot_bin(i));
             assert!(block.slots.len() > usize::from(u16::MAX));
             let mut list = Vec::new();
             block.poly6_sum_and_neighbours(sorted[i], h * h, &mut list);

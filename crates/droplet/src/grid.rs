@@ -11,6 +11,13 @@
 //! Because x is the fastest index, the three cells `(cx-1..=cx+1, cy, cz)` are one
 //! contiguous slot range: the 27-cell neighbourhood is visited as 9 ranges.
 //!
+//! Within a cell, particles are sorted by the half of the cell they are in along x (a
+//! *bin* is a cell and a half: `2 * cell + half`). A particle in the lower half of its
+//! cell is farther than one cell edge from every particle in the upper half of the cell
+//! at `cx + 1`, and the same the other way round, so [`Grid::bin_neighbour_ranges`] can
+//! leave those half cells out and each of the 9 ranges stays contiguous: 2.5 cells per
+//! row instead of 3, a sixth fewer candidates (see docs/performance.md).
+//!
 //! If the bounding box is so large that a grid of `support_radius` cells would need more
 //! than [`Grid::max_cells`] cells (particles flung far apart), the cell edge is enlarged
 //! until it fits. A cell edge at least the support radius keeps the 27-cell search
@@ -31,14 +38,15 @@ pub struct Grid {
     inv_cell_size: Real,
     origin: Vec3A,
     dims: [u32; 3],
-    /// `cell_start[c]..cell_start[c + 1]`: slots of cell `c` after reordering.
-    cell_start: Vec<u32>,
-    /// Cell of each particle, in the order of the positions given to `build`.
-    cell_of: Vec<u32>,
+    /// `bin_start[b]..bin_start[b + 1]`: slots of bin `b` (`2 * cell + half`) after
+    /// reordering; cell `c` is `bin_start[2 c]..bin_start[2 c + 2]`.
+    bin_start: Vec<u32>,
+    /// Bin of each particle, in the order of the positions given to `build`.
+    bin_of: Vec<u32>,
     /// `permutation[new_slot] = old_index`.
     permutation: Vec<u32>,
-    /// Cell of each slot after reordering (sorted ascending).
-    cell_of_slot: Vec<u32>,
+    /// Bin of each slot after reordering (sorted ascending).
+    bin_of_slot: Vec<u32>,
 }
 
 impl Grid {
@@ -90,39 +98,40 @@ impl Grid {
         self.dims = [0, 1, 2].map(|k| (extent[k] * self.inv_cell_size).floor() as u32 + 1);
         let n_cells = self.dims.iter().map(|&d| d as usize).product::<usize>();
 
-        // Counting sort: histogram, exclusive prefix sum, stable scatter.
-        let mut cell_of = std::mem::take(&mut self.cell_of);
-        cell_of.clear();
+        // Counting sort by bin: histogram, exclusive prefix sum, stable scatter.
+        let n_bins = 2 * n_cells;
+        let mut bin_of = std::mem::take(&mut self.bin_of);
+        bin_of.clear();
         let grid = &*self;
-        cell_of.par_extend(
+        bin_of.par_extend(
             positions
                 .par_iter()
                 .with_min_len(PAR_MIN)
-                .map(|&p| grid.cell_index(grid.cell_coords(p))),
+                .map(|&p| grid.bin_index(p)),
         );
-        self.cell_of = cell_of;
-        self.cell_start.clear();
-        self.cell_start.resize(n_cells + 1, 0);
-        for &c in &self.cell_of {
-            self.cell_start[c as usize + 1] += 1;
+        self.bin_of = bin_of;
+        self.bin_start.clear();
+        self.bin_start.resize(n_bins + 1, 0);
+        for &b in &self.bin_of {
+            self.bin_start[b as usize + 1] += 1;
         }
-        for c in 0..n_cells {
-            self.cell_start[c + 1] += self.cell_start[c];
+        for b in 0..n_bins {
+            self.bin_start[b + 1] += self.bin_start[b];
         }
         self.permutation.resize(n, 0);
-        self.cell_of_slot.resize(n, 0);
-        // Scatter with a running cursor per cell; `cell_start` is restored afterwards by
+        self.bin_of_slot.resize(n, 0);
+        // Scatter with a running cursor per bin; `bin_start` is restored afterwards by
         // shifting, which saves a second array.
-        for (old, &c) in self.cell_of.iter().enumerate() {
-            let slot = &mut self.cell_start[c as usize];
+        for (old, &b) in self.bin_of.iter().enumerate() {
+            let slot = &mut self.bin_start[b as usize];
             self.permutation[*slot as usize] = old as u32;
-            self.cell_of_slot[*slot as usize] = c;
+            self.bin_of_slot[*slot as usize] = b;
             *slot += 1;
         }
-        for c in (1..=n_cells).rev() {
-            self.cell_start[c] = self.cell_start[c - 1];
+        for b in (1..=n_bins).rev() {
+            self.bin_start[b] = self.bin_start[b - 1];
         }
-        self.cell_start[0] = 0;
+        self.bin_start[0] = 0;
     }
 
     /// `permutation()[new_slot]` is the index, in the positions given to `build`, of the
@@ -155,9 +164,15 @@ impl Grid {
         ]
     }
 
+    /// Bin of a point: `2 * cell + half`, with half 1 where the point lies in the upper
+    /// half of its cell along x (points clamped into an edge cell count as in its upper
+    /// half when beyond it, lower half when before it, which keeps the pruning exact).
     #[inline(always)]
-    fn cell_index(&self, c: [u32; 3]) -> u32 {
-        c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2])
+    fn bin_index(&self, p: Vec3A) -> u32 {
+        let c = self.cell_coords(p);
+        let qx = (p.x - self.origin.x) * self.inv_cell_size;
+        let upper = u32::from(qx - c[0] as Real >= 0.5);
+        2 * (c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2])) + upper
     }
 
     /// The (up to) 9 slot ranges covering the 27 cells around the cell of `x`.
@@ -167,23 +182,44 @@ impl Grid {
         self.ranges_around(self.cell_coords(x))
     }
 
-    /// The 9 slot ranges covering the 27 cells around cell `cell` (a linear index).
+    /// The 9 slot ranges holding every particle within one cell edge of any point of bin
+    /// `bin` (`2 * cell + half`): the 27 cells around the cell, less the far half of the
+    /// cells at `cx - 1` (for the upper half) or `cx + 1` (for the lower half). See the
+    /// module docs. Ranges may be empty.
     #[inline]
-    pub fn cell_neighbour_ranges(&self, cell: u32) -> [Range<usize>; 9] {
-        self.ranges_around(self.coords_of_cell(cell))
+    pub fn bin_neighbour_ranges(&self, bin: u32) -> [Range<usize>; 9] {
+        let [cx, cy, cz] = self.coords_of_cell(bin / 2);
+        let half = bin % 2;
+        let nx = self.dims[0];
+        // First bin of each row: the cell at cx - 1 from the given half on (whole for the
+        // lower half); one past its last bin: the cell at cx + 1 up to the given half.
+        let first = if cx > 0 { 2 * (cx - 1) + half } else { 2 * cx };
+        let end = if cx + 1 < nx {
+            2 * (cx + 1) + 1 + half
+        } else {
+            2 * cx + 2
+        };
+        self.rows_around(cy, cz, first, end)
     }
 
     #[inline(always)]
     fn ranges_around(&self, [cx, cy, cz]: [u32; 3]) -> [Range<usize>; 9] {
         let x0 = cx.saturating_sub(1);
         let x1 = (cx + 1).min(self.dims[0] - 1);
+        self.rows_around(cy, cz, 2 * x0, 2 * (x1 + 1))
+    }
+
+    /// Slot ranges `bins first..end` of the 9 rows `(cy +- 1, cz +- 1)` (bins counted from
+    /// the start of each row).
+    #[inline(always)]
+    fn rows_around(&self, cy: u32, cz: u32, first: u32, end: u32) -> [Range<usize>; 9] {
         let mut out: [Range<usize>; 9] = Default::default();
         let mut k = 0;
         for z in cz.saturating_sub(1)..=(cz + 1).min(self.dims[2] - 1) {
             for y in cy.saturating_sub(1)..=(cy + 1).min(self.dims[1] - 1) {
-                let row = self.dims[0] * (y + self.dims[1] * z);
-                out[k] = self.cell_start[(row + x0) as usize] as usize
-                    ..self.cell_start[(row + x1 + 1) as usize] as usize;
+                let row = 2 * self.dims[0] * (y + self.dims[1] * z);
+                out[k] = self.bin_start[(row + first) as usize] as usize
+                    ..self.bin_start[(row + end) as usize] as usize;
                 k += 1;
             }
         }
@@ -202,10 +238,10 @@ impl Grid {
         (lo, lo + Vec3A::splat(self.cell_size))
     }
 
-    /// Cell of a slot after reordering.
+    /// Bin (`2 * cell + half`, see the module docs) of a slot after reordering.
     #[inline(always)]
-    pub fn slot_cell(&self, slot: usize) -> u32 {
-        self.cell_of_slot[slot]
+    pub fn slot_bin(&self, slot: usize) -> u32 {
+        self.bin_of_slot[slot]
     }
 
     /// The support radius the grid was built for (m).
@@ -237,10 +273,10 @@ impl Grid {
 
     /// Bytes held by the grid's arrays (for memory reports).
     pub fn heap_bytes(&self) -> usize {
-        4 * (self.cell_start.capacity()
-            + self.cell_of.capacity()
+        4 * (self.bin_start.capacity()
+            + self.bin_of.capacity()
             + self.permutation.capacity()
-            + self.cell_of_slot.capacity())
+            + self.bin_of_slot.capacity())
     }
 }
 
@@ -368,7 +404,7 @@ mod tests {
     }
 
     #[test]
-    fn permutation_sorts_by_cell_and_is_a_bijection() {
+    fn permutation_sorts_by_bin_and_is_a_bijection() {
         let pts = lcg_points(1000, 5, 1.0);
         let mut grid = Grid::default();
         grid.build(&pts, 0.1);
@@ -377,11 +413,18 @@ mod tests {
             assert!(!seen[p as usize]);
             seen[p as usize] = true;
         }
-        let cells: Vec<u32> = grid
+        let bins: Vec<u32> = grid
             .permutation()
             .iter()
-            .map(|&p| grid.cell_of[p as usize])
+            .map(|&p| grid.bin_of[p as usize])
             .collect();
-        assert!(cells.windows(2).all(|w| w[0] <= w[1]));
+        assert!(bins.windows(2).all(|w| w[0] <= w[1]));
+        // The bin says which half of its cell along x the point is in.
+        for (slot, &p) in grid.permutation().iter().enumerate() {
+            let x = pts[p as usize];
+            let (lo, hi) = grid.cell_bounds(grid.slot_bin(slot) / 2);
+            let upper = x.x >= 0.5 * (lo.x + hi.x);
+            assert_eq!(grid.slot_bin(slot) % 2 == 1, upper, "slot {slot} at {x}");
+        }
     }
 }

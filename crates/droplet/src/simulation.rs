@@ -781,7 +781,7 @@ impl Simulation {
                 for (k, rho_i) in rho.iter_mut().enumerate() {
                     let i = c * CHUNK + k;
                     lists.starts.push(lists.slots.len() as u32);
-                    block.load(grid, x, grid.slot_cell(i));
+                    block.load(grid, x, grid.slot_bin(i));
                     *rho_i = m * norm * block.poly6_sum_and_neighbours(x[i], h2, &mut lists.slots);
                     if let Some(b) = boundary {
                         // Akinci et al. 2012 eq. 6: rho_i += sum_k Psi_k W_ik.
@@ -1223,61 +1223,76 @@ impl ForceContext {
             &nb.pressure[..len],
             &nb.density[..len],
         );
-        for chunk in nb.neighbours.chunks(LANES) {
-            // Up to LANES neighbours in lanes; missing lanes repeat the first neighbour with
-            // zero weight (their pressure and volume factors are masked to zero).
-            let j: [usize; LANES] =
-                std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(chunk[0]) as usize);
-            let live = lane.simd_lt(f32x4::splat(chunk.len() as Real));
-            let [xj, yj, zj] = gather_lanes(x, &j);
-            let [vxj, vyj, vzj] = gather_lanes(v, &j);
-            let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
-            let (dvx, dvy, dvz) = (vxj - vxi, vyj - vyi, vzj - vzi);
-            let vol = gather_scalars(volume, &j) & live;
-            let p_j = gather_scalars(pressure, &j);
-            let pv = if TAIT {
-                // m rho_i (p_i / rho_i^2 + p_j / rho_j^2): Becker & Teschner 2007 eq. (6),
-                // times rho_i because the sum is divided by rho_i afterwards.
-                let rho_j = gather_scalars(density, &j);
-                (mass * (p_over_rho_i + rho_i * p_j / (rho_j * rho_j))) & live
-            } else {
-                (p_i + p_j) * vol
-            };
-            let r2 = dx * dx + dy * dy + dz * dz;
-            let r = r2.sqrt();
-            let d = (hv - r).fast_max(zero);
-            // Seed: -(p_i + p_j)/2 V_j grad W_spiky = -pv * (-45/(pi h^6)) (h - r)^2 / r * x_ij;
-            // the self term has x_ij = 0, so r is floored only to keep the product finite.
-            // WCSPH: the gradient of poly6, the density kernel, so that the pressure force is
-            // the gradient of the energy of the summed density: with the spiky gradient a
-            // resting column at mu = 0.5 Pa s boiled at 3.2 m/s r.m.s. (energy pumped in by
-            // the mismatch, growing with the sound speed); with poly6, 0.08 m/s.
-            let q = (h2v - r2).fast_max(zero);
-            let g_p = if TAIT {
-                pv * q * q
-            } else {
-                pv * d * d / r.fast_max(r_min)
-            };
-            acc[0] += g_p * dx;
-            acc[1] += g_p * dy;
-            acc[2] += g_p * dz;
-            let lap_v = if POLY6_VISCOSITY {
-                q * (three_h2 - seven * r2)
-            } else {
-                d
-            };
-            let w_v = vol * lap_v;
-            acc[3] += w_v * dvx;
-            acc[4] += w_v * dvy;
-            acc[5] += w_v * dvz;
-            if TENSION {
-                let gq = vol * q;
-                let w_n = gq * q;
-                acc[6] += w_n * dx;
-                acc[7] += w_n * dy;
-                acc[8] += w_n * dz;
-                acc[9] += gq * (three_h2 - seven * r2);
-            }
+        // One chunk of `LANES` neighbours `j`; `mask` zeroes the lanes past the end of a
+        // last, partial chunk; it is the identity for whole chunks, whose loop so has no
+        // per-lane `get` and no mask (callgrind at 98k particles: 629e6 -> 572e6 force-pass
+        // instructions). A macro, not a closure: the closure, used twice, was not inlined
+        // and its accumulators went through memory (827e6 instructions).
+        macro_rules! chunk_sums {
+            ($j:expr, $mask:expr) => {{
+                let (j, mask): ([usize; LANES], _) = ($j, $mask);
+                let [xj, yj, zj] = gather_lanes(x, &j);
+                let [vxj, vyj, vzj] = gather_lanes(v, &j);
+                let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
+                let (dvx, dvy, dvz) = (vxj - vxi, vyj - vyi, vzj - vzi);
+                let vol = mask(gather_scalars(volume, &j));
+                let p_j = gather_scalars(pressure, &j);
+                let pv = if TAIT {
+                    // m rho_i (p_i / rho_i^2 + p_j / rho_j^2): Becker & Teschner 2007 eq. (6),
+                    // times rho_i because the sum is divided by rho_i afterwards.
+                    let rho_j = gather_scalars(density, &j);
+                    mask(mass * (p_over_rho_i + rho_i * p_j / (rho_j * rho_j)))
+                } else {
+                    (p_i + p_j) * vol
+                };
+                let r2 = dx * dx + dy * dy + dz * dz;
+                let r = r2.sqrt();
+                let d = (hv - r).fast_max(zero);
+                // Seed: -(p_i + p_j)/2 V_j grad W_spiky = -pv * (-45/(pi h^6)) (h - r)^2 / r * x_ij;
+                // the self term has x_ij = 0, so r is floored only to keep the product finite.
+                // WCSPH: the gradient of poly6, the density kernel, so that the pressure force is
+                // the gradient of the energy of the summed density: with the spiky gradient a
+                // resting column at mu = 0.5 Pa s boiled at 3.2 m/s r.m.s. (energy pumped in by
+                // the mismatch, growing with the sound speed); with poly6, 0.08 m/s.
+                let q = (h2v - r2).fast_max(zero);
+                let g_p = if TAIT {
+                    pv * q * q
+                } else {
+                    pv * d * d / r.fast_max(r_min)
+                };
+                acc[0] += g_p * dx;
+                acc[1] += g_p * dy;
+                acc[2] += g_p * dz;
+                let lap_v = if POLY6_VISCOSITY {
+                    q * (three_h2 - seven * r2)
+                } else {
+                    d
+                };
+                let w_v = vol * lap_v;
+                acc[3] += w_v * dvx;
+                acc[4] += w_v * dvy;
+                acc[5] += w_v * dvz;
+                if TENSION {
+                    let gq = vol * q;
+                    let w_n = gq * q;
+                    acc[6] += w_n * dx;
+                    acc[7] += w_n * dy;
+                    acc[8] += w_n * dz;
+                    acc[9] += gq * (three_h2 - seven * r2);
+                }
+            }};
+        }
+        let whole = nb.neighbours.chunks_exact(LANES);
+        let rest = whole.remainder();
+        for chunk in whole {
+            chunk_sums!(std::array::from_fn(|l| chunk[l] as usize), |w: f32x4| w);
+        }
+        if let Some(&first) = rest.first() {
+            // Missing lanes repeat the first neighbour with zero weight (their pressure and
+            // volume factors are masked to zero).
+            let j = std::array::from_fn(|l| rest.get(l).copied().unwrap_or(first) as usize);
+            let live = lane.simd_lt(f32x4::splat(rest.len() as Real));
+            chunk_sums!(j, |w: f32x4| w & live);
         }
         let poly6_grad = self.poly6.gradient_norm();
         let pressure_factor = if TAIT {
