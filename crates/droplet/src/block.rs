@@ -23,9 +23,12 @@ use glam::Vec3A;
 /// stack in every iteration; see docs/performance.md.
 pub const LANES: usize = 4;
 
-/// Largest block the compaction's u16 offsets address (`2 * OFFSETS` is also the byte
-/// mask of its stores, so it is one less than a power of two).
-const OFFSETS: usize = u16::MAX as usize;
+/// Largest block the fast compaction handles (its offsets are u16; `2 * OFFSETS` is also
+/// the byte mask of its stores, so `OFFSETS + 1` is a power of two). Blocks hold ~200-300
+/// candidates at 30-40 neighbours; larger ones (particles packed into a few cells) take
+/// the per-lane loop. 4096 keeps the scratch at 8 KiB (a block is made per rayon task;
+/// 65,536 measured the same).
+const OFFSETS: usize = 4095;
 
 /// Length of the compaction scratch: every offset and `LANES` more.
 const SCRATCH: usize = OFFSETS + 1 + LANES;
@@ -47,8 +50,8 @@ pub struct CellBlock {
     /// Candidate z coordinates.
     pub z: Vec<Real>,
     /// Compaction scratch of the density pass (offsets into the block): room for every
-    /// u16 offset and `LANES` more, so each chunk may write all its lanes past those found.
-    /// Allocated on first use (128 KiB, of which only the pages in use are touched).
+    /// offset and `LANES` more, so each chunk may write all its lanes past those found.
+    /// Allocated on first use.
     scratch: Vec<u16>,
 }
 
@@ -348,15 +351,15 @@ mod tests {
     }
 
     #[test]
-    fn blocks_longer_than_u16_offsets_still_find_every_neighbour() {
-        // 70,000 points inside one small cube: one block of more candidates than a u16
-        // offset can address (the per-lane fallback of the compaction).
+    fn blocks_longer_than_the_fast_compaction_still_find_every_neighbour() {
+        // 10,000 points inside one small cube: blocks of more candidates than the fast
+        // compaction handles (its per-lane fallback).
         let h = 0.1;
-        let (grid, sorted) = sorted_points(7, 70_000, 0.05, h);
+        let (grid, sorted) = sorted_points(7, 10_000, 0.05, h);
         let mut block = CellBlock::default();
-        for i in [0, 12_345, 69_999] {
+        for i in [0, 4_321, 9_999] {
             block.load(&grid, &sorted, grid.slot_bin(i));
-            assert!(block.slots.len() > usize::from(u16::MAX));
+            assert!(block.slots.len() > OFFSETS);
             let mut list = Vec::new();
             block.poly6_sum_and_neighbours(sorted[i], h * h, &mut list);
             list.sort_unstable();
