@@ -325,7 +325,17 @@ function onState(s: State) {
   $('density-error').textContent = `${(100 * s.density_error).toFixed(2)} %`;
   $('sim-step').textContent = String(s.step);
   $('sim-time').textContent = `${s.time.toFixed(3)} s`;
-  $('sim-rate').textContent = `${s.sim_rate.toFixed(2)}×`;
+  $('sim-rate').textContent =
+    s.speed === null ? `${s.sim_rate.toFixed(2)}×` : `${s.sim_rate.toFixed(2)}× of ${s.speed}×`;
+  const speed = $<HTMLSelectElement>('speed');
+  const speedValue = s.speed === null ? 'max' : String(s.speed);
+  if (document.activeElement !== speed) {
+    // A pace set elsewhere (--speed) that the menu lacks gets its own entry.
+    if (![...speed.options].some((o) => o.value === speedValue)) {
+      speed.add(new Option(`${speedValue}×`, speedValue));
+    }
+    speed.value = speedValue;
+  }
   $('max-speed').textContent = `${s.max_speed.toFixed(2)} m/s`;
   $('pause').textContent = s.paused ? 'resume' : 'pause';
   particles.setRadius(0.5 * s.params.particle_spacing);
@@ -429,6 +439,10 @@ $<HTMLSelectElement>('surface_tension_method').addEventListener('change', (e) =>
     surface_tension_method: (e.target as HTMLSelectElement).value as SurfaceTensionMethod,
   }),
 );
+$<HTMLSelectElement>('speed').addEventListener('change', (e) => {
+  const value = (e.target as HTMLSelectElement).value;
+  send({ type: 'speed', speed: value === 'max' ? null : Number(value) });
+});
 $<HTMLSelectElement>('color').addEventListener('change', (e) =>
   send({ type: 'color', by: (e.target as HTMLSelectElement).value as ColorBy }),
 );

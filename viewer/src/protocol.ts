@@ -25,6 +25,8 @@ export interface State {
   time: number;
   steps_per_second: number;
   sim_rate: number;
+  /** Pace asked for (simulated s per wall-clock s); null: as fast as possible. */
+  speed: number | null;
   density_error: number;
   max_speed: number;
   cfl_time_step: number;
@@ -78,6 +80,7 @@ export type Control =
   | { type: 'spacing'; particle_spacing: number }
   | { type: 'pause' }
   | { type: 'resume' }
+  | { type: 'speed'; speed: number | null }
   | { type: 'step' }
   | { type: 'reset' }
   | { type: 'scene'; name: string }

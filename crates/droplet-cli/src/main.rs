@@ -52,6 +52,7 @@ fn main() -> ExitCode {
             port: args.port,
             threads: args.threads,
             assets: args.assets,
+            speed: args.speed.0,
         }),
     };
     match result {
@@ -78,6 +79,29 @@ struct ViewArgs {
     /// `npm --prefix viewer ci && npm --prefix viewer run build`).
     #[arg(long)]
     assets: Option<std::path::PathBuf>,
+    /// Pace of the simulation: simulated seconds per wall-clock second (1 = real time,
+    /// 0.25 = slow motion, up to 100), or `max` to step as fast as the machine allows.
+    /// The page's speed menu changes it live.
+    #[arg(long, default_value = "1", value_parser = parse_speed, value_name = "X|max", allow_negative_numbers = true)]
+    speed: Speed,
+}
+
+/// The `--speed` of `droplet view`: `None` is unpaced.
+#[derive(Clone, Copy, Debug)]
+struct Speed(Option<f64>);
+
+fn parse_speed(text: &str) -> Result<Speed, String> {
+    if text.eq_ignore_ascii_case("max") {
+        return Ok(Speed(None));
+    }
+    let max = droplet_view::protocol::MAX_SPEED;
+    match text.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 && x <= max => Ok(Speed(Some(x))),
+        _ => Err(format!(
+            "'{text}' is not a speed: give simulated seconds per wall-clock second in (0, {max}] \
+             (1 = real time) or 'max'"
+        )),
+    }
 }
 
 /// Builds the rayon pool for `--threads` (0 = all cores) and runs `f` inside it.

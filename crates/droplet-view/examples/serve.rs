@@ -1,5 +1,6 @@
 //! Runs the viewer server: `cargo run --release -p droplet-view --example serve -- \
-//! [SCENE] [--port N] [--threads N] [--assets DIR]` (what `droplet view` will do).
+//! [SCENE] [--port N] [--threads N] [--assets DIR] [--speed X]` (what `droplet view`
+//! does; unpaced unless `--speed` is given, so tests run as fast as the machine allows).
 
 use std::path::PathBuf;
 
@@ -15,8 +16,11 @@ fn main() -> anyhow::Result<()> {
             "--port" => opts.port = value("--port")?.parse()?,
             "--threads" => opts.threads = value("--threads")?.parse()?,
             "--assets" => opts.assets = Some(PathBuf::from(value("--assets")?)),
+            "--speed" => opts.speed = Some(value("--speed")?.parse()?),
             "-h" | "--help" => {
-                println!("usage: serve [SCENE] [--port N] [--threads N] [--assets DIR]");
+                println!(
+                    "usage: serve [SCENE] [--port N] [--threads N] [--assets DIR] [--speed X]"
+                );
                 return Ok(());
             }
             s if s.starts_with('-') => anyhow::bail!("unknown option {s}"),

@@ -38,6 +38,9 @@ pub struct ViewOptions {
     pub threads: usize,
     /// Directory of the built page; `None` uses `viewer/dist` of this repository.
     pub assets: Option<PathBuf>,
+    /// Pace: simulated seconds per wall-clock second (`Some(1.0)` is real time); `None`
+    /// steps as fast as the machine allows (the page's speed menu changes it live).
+    pub speed: Option<f64>,
 }
 
 /// Writes a log line to stderr.
@@ -134,7 +137,7 @@ pub fn start(opts: ViewOptions) -> anyhow::Result<RunningServer> {
         );
     }
     let scenes_json: String = serde_json::to_string(&scene_list.message())?;
-    let runner = sim::Runner::new(scene_list, name, scene)?;
+    let runner = sim::Runner::new(scene_list, name, scene, opts.speed)?;
 
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.threads)

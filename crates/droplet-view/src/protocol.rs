@@ -110,7 +110,17 @@ pub enum Control {
         /// Compact encoding on or off.
         compact: bool,
     },
+    /// Paces the simulation: `speed` simulated seconds per wall-clock second (1 = real
+    /// time), or `null` to step as fast as the machine allows.
+    Speed {
+        /// Simulated seconds per wall-clock second, in (0, `MAX_SPEED`]; `null`: unpaced.
+        #[serde(default)]
+        speed: Option<f64>,
+    },
 }
+
+/// Largest pace of the `speed` control (simulated seconds per wall-clock second).
+pub const MAX_SPEED: f64 = 100.0;
 
 impl Control {
     /// The `type` string of the message (for acknowledgements and logs).
@@ -130,6 +140,7 @@ impl Control {
             Control::ListScenes => "list_scenes",
             Control::Color { .. } => "color",
             Control::Encoding { .. } => "encoding",
+            Control::Speed { .. } => "speed",
         }
     }
 }
@@ -204,8 +215,11 @@ pub struct StateMessage {
     pub time: f64,
     /// Simulation steps per wall-clock second (recent average).
     pub steps_per_second: f64,
-    /// Simulated seconds per wall-clock second.
+    /// Simulated seconds per wall-clock second (measured).
     pub sim_rate: f64,
+    /// The pace asked for: simulated seconds per wall-clock second, `null` for unpaced
+    /// (see the `speed` control). `sim_rate` stays below it when the machine cannot keep up.
+    pub speed: Option<f64>,
     /// Largest relative compression of the last step.
     pub density_error: f32,
     /// Largest speed of the last step (m/s).

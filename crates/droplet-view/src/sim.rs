@@ -72,6 +72,10 @@ pub(crate) struct Runner {
     rate_time: f64,
     steps_per_second: f64,
     sim_rate: f64,
+    // Pacing: simulated seconds per wall-clock second (`None`: as fast as possible), and
+    // the wall-clock instant and simulated time it is measured from.
+    speed: Option<f64>,
+    pace_anchor: Option<(Instant, f64)>,
     // Scratch.
     attribute: Vec<f32>,
 }
@@ -91,7 +95,15 @@ fn finite3(v: [f32; 3]) -> Option<Vec3A> {
 
 impl Runner {
     /// Builds the first scene.
-    pub fn new(scenes: SceneList, scene_name: String, scene: Scene) -> anyhow::Result<Self> {
+    pub fn new(
+        scenes: SceneList,
+        scene_name: String,
+        scene: Scene,
+        speed: Option<f64>,
+    ) -> anyhow::Result<Self> {
+        if let Some(s) = speed {
+            check_speed(s).map_err(|e| anyhow::anyhow!("--speed: {e}"))?;
+        }
         let sim = scene
             .build()
             .map_err(|e| anyhow::anyhow!("cannot build the scene: {e}"))?;
@@ -114,6 +126,8 @@ impl Runner {
             rate_time: 0.0,
             steps_per_second: 0.0,
             sim_rate: 0.0,
+            speed,
+            pace_anchor: None,
             attribute: Vec::new(),
         };
         runner.after_build();
@@ -135,6 +149,7 @@ impl Runner {
         let magnitude = v.length();
         self.gravity_magnitude = if magnitude > 0.0 { magnitude } else { 9.81 };
         self.generation += 1;
+        self.pace_anchor = None;
         self.rate_clock = Instant::now();
         self.rate_steps = self.sim.step_count();
         self.rate_time = self.sim.time();
@@ -222,6 +237,7 @@ impl Runner {
             time: sim.time(),
             steps_per_second: self.steps_per_second,
             sim_rate: self.sim_rate,
+            speed: self.speed,
             density_error: report.max_density_error,
             max_speed: report.max_speed,
             cfl_time_step: report.cfl_time_step,
@@ -307,6 +323,25 @@ impl Runner {
             }
             send_event(outputs, "blow_up", message);
         }
+    }
+
+    /// Whether the next step is due under the pace (always, unpaced). Returns the time to
+    /// wait otherwise. A simulation that falls more than 0.1 s (wall clock) behind its
+    /// pace starts again from now instead of catching up in a burst.
+    fn due(&mut self, now: Instant) -> Result<(), Duration> {
+        let Some(speed) = self.speed else {
+            return Ok(());
+        };
+        let t = self.sim.time();
+        let (wall, sim) = *self.pace_anchor.get_or_insert((now, t));
+        let target = sim + (now - wall).as_secs_f64() * speed;
+        if t > target {
+            return Err(Duration::from_secs_f64((t - target) / speed));
+        }
+        if (target - t) / speed > 0.1 {
+            self.pace_anchor = Some((now, t));
+        }
+        Ok(())
     }
 
     /// Updates the steps/s figures about twice a second.
@@ -459,7 +494,17 @@ impl Runner {
                 return Ok((None, true));
             }
             Control::Pause => self.paused = true,
-            Control::Resume => self.paused = false,
+            Control::Resume => {
+                self.paused = false;
+                self.pace_anchor = None;
+            }
+            Control::Speed { speed } => {
+                if let Some(s) = speed {
+                    check_speed(s)?;
+                }
+                self.speed = speed;
+                self.pace_anchor = None;
+            }
             Control::Step => {
                 if !self.paused {
                     return Ok((Some("not paused: step ignored".into()), false));
@@ -483,6 +528,19 @@ impl Runner {
             Control::Encoding { compact } => self.compact = compact,
         }
         Ok((None, false))
+    }
+}
+
+/// Checks a pace for the `speed` control and `--speed`.
+fn check_speed(speed: f64) -> Result<(), String> {
+    if speed.is_finite() && speed > 0.0 && speed <= crate::protocol::MAX_SPEED {
+        Ok(())
+    } else {
+        Err(format!(
+            "speed {speed} is not valid: give simulated seconds per wall-clock second in \
+             (0, {}] (1 = real time), or null to run as fast as possible",
+            crate::protocol::MAX_SPEED
+        ))
     }
 }
 
@@ -592,9 +650,16 @@ pub(crate) fn run(mut runner: Runner, commands: Receiver<Command>, outputs: Outp
         }
 
         if !runner.paused {
-            runner.step(&outputs);
-            frame_dirty = true;
-            state_dirty = true;
+            match runner.due(Instant::now()) {
+                Ok(()) => {
+                    runner.step(&outputs);
+                    frame_dirty = true;
+                    state_dirty = true;
+                }
+                // Ahead of the pace: wait, but not so long that controls or the frame
+                // publication below are held up.
+                Err(wait) => std::thread::sleep(wait.min(Duration::from_millis(2))),
+            }
         }
         runner.update_rates();
 

@@ -298,3 +298,76 @@ fn streams_frames_and_applies_controls() {
     );
     server.shutdown();
 }
+
+/// Simulated seconds per wall-clock second between the first state and the first one
+/// received `wall` later (states are read as they arrive, so they are not stale).
+async fn measured_rate(ws: &mut Ws, wall: Duration) -> f64 {
+    let first = wait_json(ws, "state", |v| v["type"] == "state").await;
+    let t0 = Instant::now();
+    let last = wait_json(ws, "later state", |v| {
+        v["type"] == "state" && t0.elapsed() >= wall
+    })
+    .await;
+    (last["time"].as_f64().unwrap() - first["time"].as_f64().unwrap()) / t0.elapsed().as_secs_f64()
+}
+
+#[test]
+fn the_speed_control_paces_the_simulation() {
+    let server = start(ViewOptions {
+        scene: Some(scene_file("speed")),
+        threads: 1,
+        assets: Some(std::env::temp_dir().join("droplet-view-no-assets")),
+        speed: Some(0.25),
+        ..Default::default()
+    })
+    .unwrap();
+    let url = format!("ws://{}/ws", server.addr());
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let (mut ws, _) = tokio_tungstenite::connect_async(url.as_str())
+            .await
+            .unwrap();
+        let state = wait_json(&mut ws, "state", |v| v["type"] == "state").await;
+        assert_eq!(state["speed"], 0.25, "{state}");
+        // ~500 particles step far faster than these paces need, so the measured rate is
+        // the pace: never above it (10 % for the states' timing), and not far below.
+        let rate = measured_rate(&mut ws, Duration::from_millis(1500)).await;
+        assert!((0.15..=0.275).contains(&rate), "rate {rate} at speed 0.25");
+        send(&mut ws, r#"{"type":"speed","speed":0.5}"#).await;
+        let ack = wait_json(&mut ws, "speed ack", |v| {
+            v["type"] == "ack" && v["control"] == "speed"
+        })
+        .await;
+        assert_eq!(ack["state"]["speed"], 0.5, "{ack}");
+        let rate = measured_rate(&mut ws, Duration::from_millis(1500)).await;
+        assert!((0.3..=0.55).contains(&rate), "rate {rate} at speed 0.5");
+        // Bad paces are refused with a message that says what is valid; a wrong type
+        // is refused by the parser.
+        for (bad, says) in [
+            (r#"{"type":"speed","speed":-1}"#, "(0, 100]"),
+            (r#"{"type":"speed","speed":0}"#, "(0, 100]"),
+            (r#"{"type":"speed","speed":1000}"#, "(0, 100]"),
+            (
+                r#"{"type":"speed","speed":"fast"}"#,
+                "invalid control message",
+            ),
+        ] {
+            send(&mut ws, bad).await;
+            let error = wait_json(&mut ws, "speed error", |v| v["type"] == "error").await;
+            assert!(
+                error["message"].as_str().unwrap().contains(says),
+                "{bad}: {error}"
+            );
+        }
+        send(&mut ws, r#"{"type":"speed","speed":null}"#).await;
+        let ack = wait_json(&mut ws, "unpaced ack", |v| {
+            v["type"] == "ack" && v["control"] == "speed"
+        })
+        .await;
+        assert!(ack["state"]["speed"].is_null(), "{ack}");
+    });
+    server.shutdown();
+}

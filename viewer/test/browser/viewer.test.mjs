@@ -507,6 +507,19 @@ test('colour "surface" streams the surface flags, for both surface tension metho
   await page.selectOption('#color', 'none');
 });
 
+test('the speed menu paces the simulation, and max unpaces it', { timeout: 60000 }, async () => {
+  assert.equal((await state()).speed, null, 'the test server runs unpaced');
+  await page.selectOption('#speed', '0.25');
+  await waitFor(async () => (await state())?.speed === 0.25, 'the server to report speed 0.25');
+  // sim_rate is the server's own average over ~0.5 s: wait for two fresh ones.
+  await new Promise((r) => setTimeout(r, 1500));
+  const paced = (await state()).sim_rate;
+  assert.ok(paced > 0.1 && paced <= 0.3, `sim rate ${paced} at speed 0.25`);
+  assert.match(await page.textContent('#sim-rate'), /of 0\.25×/);
+  await page.selectOption('#speed', 'max');
+  await waitFor(async () => (await state())?.speed === null, 'the server to report unpaced');
+});
+
 test('a scene with obstacles draws them, and they turn with the box', { timeout: 60000 }, async () => {
   await page.selectOption('#scene', 'pour_onto_obstacles');
   await waitFor(async () => (await state())?.scene === 'pour_onto_obstacles', 'the obstacle scene to load');
