@@ -80,7 +80,7 @@ struct ViewArgs {
     #[arg(long)]
     assets: Option<std::path::PathBuf>,
     /// Pace of the simulation: simulated seconds per wall-clock second (1 = real time,
-    /// 0.25 = slow motion, up to 100), or `max` to step as fast as the machine allows.
+    /// 0.25 = slow motion; 0.001 to 100), or `max` to step as fast as the machine allows.
     /// The page's speed menu changes it live.
     #[arg(long, default_value = "1", value_parser = parse_speed, value_name = "X|max", allow_negative_numbers = true)]
     speed: Speed,
@@ -94,12 +94,12 @@ fn parse_speed(text: &str) -> Result<Speed, String> {
     if text.eq_ignore_ascii_case("max") {
         return Ok(Speed(None));
     }
-    let max = droplet_view::protocol::MAX_SPEED;
+    use droplet_view::protocol::{MAX_SPEED, MIN_SPEED};
     match text.parse::<f64>() {
-        Ok(x) if x.is_finite() && x > 0.0 && x <= max => Ok(Speed(Some(x))),
+        Ok(x) if (MIN_SPEED..=MAX_SPEED).contains(&x) => Ok(Speed(Some(x))),
         _ => Err(format!(
-            "'{text}' is not a speed: give simulated seconds per wall-clock second in (0, {max}] \
-             (1 = real time) or 'max'"
+            "'{text}' is not a speed: give simulated seconds per wall-clock second in \
+             [{MIN_SPEED}, {MAX_SPEED}] (1 = real time) or 'max'"
         )),
     }
 }

@@ -111,13 +111,17 @@ pub enum Control {
         compact: bool,
     },
     /// Paces the simulation: `speed` simulated seconds per wall-clock second (1 = real
-    /// time), or `null` to step as fast as the machine allows.
+    /// time), or `null` (or no `speed`) to step as fast as the machine allows.
     Speed {
-        /// Simulated seconds per wall-clock second, in (0, `MAX_SPEED`]; `null`: unpaced.
+        /// Simulated seconds per wall-clock second, in [`MIN_SPEED`, `MAX_SPEED`];
+        /// `null`: unpaced.
         #[serde(default)]
         speed: Option<f64>,
     },
 }
+
+/// Smallest pace of the `speed` control (simulated seconds per wall-clock second).
+pub const MIN_SPEED: f64 = 1e-3;
 
 /// Largest pace of the `speed` control (simulated seconds per wall-clock second).
 pub const MAX_SPEED: f64 = 100.0;

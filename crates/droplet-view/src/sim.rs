@@ -336,7 +336,9 @@ impl Runner {
         let (wall, sim) = *self.pace_anchor.get_or_insert((now, t));
         let target = sim + (now - wall).as_secs_f64() * speed;
         if t > target {
-            return Err(Duration::from_secs_f64((t - target) / speed));
+            // (Capped by the caller; `try_` so that no pace can make it panic.)
+            let wait = Duration::try_from_secs_f64((t - target) / speed);
+            return Err(wait.unwrap_or(Duration::MAX));
         }
         if (target - t) / speed > 0.1 {
             self.pace_anchor = Some((now, t));
@@ -533,13 +535,13 @@ impl Runner {
 
 /// Checks a pace for the `speed` control and `--speed`.
 fn check_speed(speed: f64) -> Result<(), String> {
-    if speed.is_finite() && speed > 0.0 && speed <= crate::protocol::MAX_SPEED {
+    use crate::protocol::{MAX_SPEED, MIN_SPEED};
+    if (MIN_SPEED..=MAX_SPEED).contains(&speed) {
         Ok(())
     } else {
         Err(format!(
             "speed {speed} is not valid: give simulated seconds per wall-clock second in \
-             (0, {}] (1 = real time), or null to run as fast as possible",
-            crate::protocol::MAX_SPEED
+             [{MIN_SPEED}, {MAX_SPEED}] (1 = real time), or null to run as fast as possible"
         ))
     }
 }

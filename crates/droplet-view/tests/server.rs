@@ -347,9 +347,10 @@ fn the_speed_control_paces_the_simulation() {
         // Bad paces are refused with a message that says what is valid; a wrong type
         // is refused by the parser.
         for (bad, says) in [
-            (r#"{"type":"speed","speed":-1}"#, "(0, 100]"),
-            (r#"{"type":"speed","speed":0}"#, "(0, 100]"),
-            (r#"{"type":"speed","speed":1000}"#, "(0, 100]"),
+            (r#"{"type":"speed","speed":-1}"#, "[0.001, 100]"),
+            (r#"{"type":"speed","speed":0}"#, "[0.001, 100]"),
+            (r#"{"type":"speed","speed":1e-300}"#, "[0.001, 100]"),
+            (r#"{"type":"speed","speed":1000}"#, "[0.001, 100]"),
             (
                 r#"{"type":"speed","speed":"fast"}"#,
                 "invalid control message",

@@ -293,12 +293,12 @@ mod tests {
     }
 
     /// Every particle's block finds exactly its neighbours of the full 27-cell search, and
-    /// the poly6 sum over them. Returns the largest block and the largest 27-cell candidate
-    /// count seen.
+    /// the poly6 sum over them. Returns the block sizes and the 27-cell candidate counts,
+    /// summed over the particles.
     fn assert_blocks_match(grid: &Grid, sorted: &[Vec3A], h: Real) -> (usize, usize) {
         let mut block = CellBlock::default();
         let mut list = Vec::new();
-        let (mut largest_block, mut largest_27) = (0, 0);
+        let (mut blocks, mut all_27) = (0, 0);
         for (i, &x) in sorted.iter().enumerate() {
             block.load(grid, sorted, grid.slot_bin(i));
             list.clear();
@@ -314,11 +314,14 @@ mod tests {
                 .map(|&j| ((h * h - (x - sorted[j as usize]).length_squared()) as f64).powi(3))
                 .sum();
             assert!((lanes - sum).abs() <= 1e-5 * sum, "{lanes} vs {sum}");
-            largest_block = largest_block.max(block.slots.len());
-            let all: usize = grid.neighbour_ranges(x).iter().map(|r| r.len()).sum();
-            largest_27 = largest_27.max(all);
+            blocks += block.slots.len();
+            all_27 += grid
+                .neighbour_ranges(x)
+                .iter()
+                .map(|r| r.len())
+                .sum::<usize>();
         }
-        (largest_block, largest_27)
+        (blocks, all_27)
     }
 
     #[test]
@@ -342,12 +345,86 @@ mod tests {
             }
         }
         let (grid, sorted) = sorted(pts, h);
-        let (largest_block, largest_27) = assert_blocks_match(&grid, &sorted, h);
-        // Interior blocks leave out half of one of the three cells of each row.
-        assert!(
-            (largest_block as f64) <= 2.5 / 3.0 * largest_27 as f64 + LANES as f64,
-            "{largest_block} vs {largest_27}"
-        );
+        let (blocks, all_27) = assert_blocks_match(&grid, &sorted, h);
+        // Blocks leave out half of one of the three cells of each row (2.5 / 3 of the
+        // candidates inside, more at the lattice's faces, plus the padding).
+        let ratio = blocks as f64 / all_27 as f64;
+        assert!(ratio < 0.9, "blocks hold {ratio} of the 27-cell candidates");
+    }
+
+    /// Every brute-force neighbour of every particle is in its block's list, and every
+    /// listed one is a neighbour (pairs within 4 units in the last place of h^2 are
+    /// skipped: the two sums of squares may round differently there).
+    fn assert_blocks_match_brute_force(points: Vec<Vec3A>, h: Real) {
+        let (grid, sorted) = sorted(points, h);
+        let mut block = CellBlock::default();
+        let h2 = h * h;
+        for (i, &x) in sorted.iter().enumerate() {
+            block.load(&grid, &sorted, grid.slot_bin(i));
+            let mut list = Vec::new();
+            block.poly6_sum_and_neighbours(x, h2, &mut list);
+            for (j, &y) in sorted.iter().enumerate() {
+                let r2 = (x - y).length_squared();
+                if (r2 - h2).abs() <= 4.0 * Real::EPSILON * h2 {
+                    continue;
+                }
+                let listed = list.contains(&(j as u32));
+                assert_eq!(listed, r2 < h2, "pair {x} {y}: r/h = {}", r2.sqrt() / h);
+            }
+        }
+    }
+
+    #[test]
+    fn pairs_just_inside_h_across_a_half_cell_plane_are_found() {
+        // Review of 25c2a4b: with cells of exactly h, rounding put a on the lower half of
+        // its cell and b on the upper half of the next, and each block left the other out
+        // (r = 0.99999960 h).
+        let h = 0.1;
+        let pts = vec![
+            Vec3A::new(-1.0, 0.0, 0.0),
+            Vec3A::new(4.0, 0.0, 0.0),
+            Vec3A::new(-0.450_000_02, 0.0, 0.0),
+            Vec3A::new(-0.350_000_05, 0.0, 0.0),
+        ];
+        assert!((pts[2] - pts[3]).length() < h);
+        assert_blocks_match_brute_force(pts, h);
+    }
+
+    #[test]
+    fn pairs_near_the_half_cell_planes_far_from_the_origin_are_found() {
+        // Rounding of the cell coordinates grows with the distance from the grid's origin
+        // in cells: 1500 pairs 0.996-1 h apart along x around the half-cell planes 19,000
+        // cells from it (the grid spans 2 km along x and one cell across). Without the
+        // cells' margin this missed a pair at r = 0.99976 h.
+        let h = 0.1;
+        let mut pts = vec![Vec3A::new(-1000.0, 0.0, 0.0), Vec3A::new(1000.0, 0.0, 0.0)];
+        // The cell edge the grid will choose for these bounds and this many points.
+        let mut probe = pts.clone();
+        probe.resize(3002, Vec3A::ZERO);
+        let mut grid = Grid::default();
+        grid.build(&probe, h);
+        let cell = grid.cell_size();
+        assert!(cell < 1.1 * h, "not coarsened: {cell}");
+        let mut s = 12345u64;
+        let mut next = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 40) as Real / (1u64 << 24) as Real
+        };
+        for _ in 0..1500 {
+            // a within 2e-4 m of the plane between the halves of cell c, b just under h
+            // further on: with cells of exactly h, b is as near the plane between the
+            // halves of cell c + 1, where rounding can put a and b in halves that leave
+            // each other out.
+            let c = 19_000.0 + (next() * 500.0).floor();
+            let a = -1000.0 + cell * (c + 0.5) + 4e-4 * (next() - 0.5);
+            let r = h * (1.0 - 4e-3 * next());
+            let (y, z) = (next() * 0.05, next() * 0.05);
+            pts.push(Vec3A::new(a, y, z));
+            pts.push(Vec3A::new(a + r, y, z));
+        }
+        assert_blocks_match_brute_force(pts, h);
     }
 
     #[test]

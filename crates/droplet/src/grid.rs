@@ -2,7 +2,8 @@
 //! and `grid_cell2particle_ids`, as a counting sort).
 //!
 //! Layout: the grid covers the bounding box of the particles with cubic cells of edge
-//! `cell_size >= support_radius`, indexed linearly as `cx + nx * (cy + ny * cz)`.
+//! `cell_size >= support_radius` (a hair more, for the rounding of the cell coordinates),
+//! indexed linearly as `cx + nx * (cy + ny * cz)`.
 //! [`Grid::build`] computes each particle's cell and a permutation that sorts particles by
 //! cell; the caller gathers every per-particle array through [`Grid::permutation`] so that
 //! the particles of one cell are contiguous in memory, after which `cell_start[c]..
@@ -83,7 +84,15 @@ impl Grid {
             hi = Vec3A::ZERO;
         }
         let extent = hi - lo;
-        let mut cell_size = support_radius;
+        // Cells a hair wider than h: a point's cell and half cell come from
+        // `(p - origin) / cell_size` in f32, whose rounding error grows with the distance
+        // from the origin in cells. Pruning a cell or half cell is exact only if the points
+        // on its far side are farther than h *after* that rounding, so the cell edge gets a
+        // margin of 8 units in the last place of the largest cell coordinate (7e-5 of a cell
+        // for 70 cells: the candidate count grows by ~2e-4). Without it, a pair at
+        // r = 0.99999960 h straddling a half-cell plane was missed (review of 25c2a4b).
+        let margin = 8.0 * Real::EPSILON * (extent.max_element() / support_radius + 2.0);
+        let mut cell_size = support_radius * (1.0 + margin);
         let cells_for = |cs: Real| -> f64 {
             (0..3)
                 .map(|k| (extent[k] / cs).floor() as f64 + 1.0)
