@@ -311,18 +311,25 @@ impl Runner {
     }
 
     /// One step; a blow-up is reported to every client and the scene is rebuilt.
+    /// A panic inside the step (a bug: the library does not panic on input) is reported and
+    /// handled like a blow-up, so the simulation thread and the server stay up.
     fn step(&mut self, outputs: &Outputs) {
-        if let Err(blow_up) = self.sim.step() {
-            let message = format!("{blow_up}; the scene was reset");
-            crate::log(&message);
-            self.last_error = Some(message.clone());
-            let scene = self.scene.clone();
-            let name = self.scene_name.clone();
-            if let Err(e) = self.rebuild(name, scene) {
-                crate::log(&format!("cannot rebuild the scene after a blow-up: {e}"));
-            }
-            send_event(outputs, "blow_up", message);
+        let message = match guarded(|| self.sim.step()) {
+            Ok(Ok(_)) => return,
+            Ok(Err(blow_up)) => format!("{blow_up}; the scene was reset"),
+            Err(panic) => format!(
+                "internal error in the simulation step ({panic}); the scene was reset \
+                 (please report it, with the scene file)"
+            ),
+        };
+        crate::log(&message);
+        self.last_error = Some(message.clone());
+        let scene = self.scene.clone();
+        let name = self.scene_name.clone();
+        if let Err(e) = self.rebuild(name, scene) {
+            crate::log(&format!("cannot rebuild the scene after a blow-up: {e}"));
         }
+        send_event(outputs, "blow_up", message);
     }
 
     /// Whether the next step is due under the pace (always, unpaced). Returns the time to
@@ -533,6 +540,18 @@ impl Runner {
     }
 }
 
+/// Runs `f`, turning a panic into its message (the panic hook has already printed it,
+/// with its location, to stderr).
+fn guarded<T>(f: impl FnOnce() -> T) -> Result<T, String> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).map_err(|payload| {
+        payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "a panic without a message".into())
+    })
+}
+
 /// Checks a pace for the `speed` control and `--speed`.
 fn check_speed(speed: f64) -> Result<(), String> {
     use crate::protocol::{MAX_SPEED, MIN_SPEED};
@@ -683,5 +702,22 @@ pub(crate) fn run(mut runner: Runner, commands: Receiver<Command>, outputs: Outp
             // Nothing to step: wait for the publish interval instead of spinning.
             std::thread::sleep(Duration::from_millis(5));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_panic_in_a_guarded_call_becomes_its_message() {
+        assert_eq!(guarded(|| 6 * 7), Ok(42));
+        let n = 3;
+        let message = guarded(|| -> u32 { panic!("index {n} out of range") }).unwrap_err();
+        assert_eq!(message, "index 3 out of range");
+        assert_eq!(
+            guarded(|| -> u32 { panic!("static") }).unwrap_err(),
+            "static"
+        );
     }
 }
