@@ -34,6 +34,28 @@ fn scene_file(tag: &str) -> std::path::PathBuf {
     path
 }
 
+/// A server on the test scene (one thread, no page assets, the given pace), its
+/// WebSocket URL and a runtime for the client.
+fn test_server(
+    tag: &str,
+    speed: Option<f64>,
+) -> (droplet_view::RunningServer, String, tokio::runtime::Runtime) {
+    let server = start(ViewOptions {
+        scene: Some(scene_file(tag)),
+        threads: 1,
+        assets: Some(std::env::temp_dir().join("droplet-view-no-assets")),
+        speed,
+        ..Default::default()
+    })
+    .unwrap();
+    let url = format!("ws://{}/ws", server.addr());
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    (server, url, rt)
+}
+
 type Ws =
     tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
 
@@ -120,18 +142,7 @@ async fn set_method(ws: &mut Ws, method: &str) {
 
 #[test]
 fn streams_frames_and_applies_controls() {
-    let server = start(ViewOptions {
-        scene: Some(scene_file("a")),
-        threads: 1,
-        assets: Some(std::env::temp_dir().join("droplet-view-no-assets")),
-        ..Default::default()
-    })
-    .unwrap();
-    let url = format!("ws://{}/ws", server.addr());
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap();
+    let (server, url, rt) = test_server("a", None);
     rt.block_on(async {
         let (mut tcp, _) = tokio_tungstenite::connect_async(url.as_str())
             .await
@@ -313,19 +324,7 @@ async fn measured_rate(ws: &mut Ws, wall: Duration) -> f64 {
 
 #[test]
 fn the_speed_control_paces_the_simulation() {
-    let server = start(ViewOptions {
-        scene: Some(scene_file("speed")),
-        threads: 1,
-        assets: Some(std::env::temp_dir().join("droplet-view-no-assets")),
-        speed: Some(0.25),
-        ..Default::default()
-    })
-    .unwrap();
-    let url = format!("ws://{}/ws", server.addr());
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap();
+    let (server, url, rt) = test_server("speed", Some(0.25));
     rt.block_on(async {
         let (mut ws, _) = tokio_tungstenite::connect_async(url.as_str())
             .await

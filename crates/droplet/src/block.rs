@@ -267,6 +267,7 @@ pub fn gather_scalars(s: &[Real], j: &[usize; LANES]) -> wide::f32x4 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_support::{lattice, lcg, random_points};
 
     /// `points` binned and sorted into cell order: `(grid, sorted points)`.
     fn sorted(points: Vec<Vec3A>, h: Real) -> (Grid, Vec<Vec3A>) {
@@ -279,17 +280,7 @@ mod tests {
 
     /// `n` pseudo-random points in the cube `[0, scale)^3` (a fixed LCG), sorted.
     fn sorted_points(seed: u64, n: usize, scale: Real, h: Real) -> (Grid, Vec<Vec3A>) {
-        let mut s = seed;
-        let mut next = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 40) as Real / (1u64 << 24) as Real
-        };
-        let pts = (0..n)
-            .map(|_| Vec3A::new(next(), next(), next()) * scale)
-            .collect();
-        sorted(pts, h)
+        sorted(random_points(n, seed, scale), h)
     }
 
     /// Every particle's block finds exactly its neighbours of the full 27-cell search, and
@@ -336,15 +327,7 @@ mod tests {
         // A lattice at a quarter of the cell edge: points on the cell faces, on the planes
         // that split the cells into halves, and pairs at exactly h along x.
         let h = 0.125;
-        let mut pts = Vec::new();
-        for i in 0..16 {
-            for j in 0..8 {
-                for k in 0..8 {
-                    pts.push(Vec3A::new(i as Real, j as Real, k as Real) * (0.25 * h));
-                }
-            }
-        }
-        let (grid, sorted) = sorted(pts, h);
+        let (grid, sorted) = sorted(lattice([16, 8, 8], 0.25 * h), h);
         let (blocks, all_27) = assert_blocks_match(&grid, &sorted, h);
         // Blocks leave out half of one of the three cells of each row (2.5 / 3 of the
         // candidates inside, more at the lattice's faces, plus the padding).
@@ -405,13 +388,7 @@ mod tests {
         grid.build(&probe, h);
         let cell = grid.cell_size();
         assert!(cell < 1.1 * h, "not coarsened: {cell}");
-        let mut s = 12345u64;
-        let mut next = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 40) as Real / (1u64 << 24) as Real
-        };
+        let mut next = lcg(12345);
         for _ in 0..1500 {
             // a within 2e-4 m of the plane between the halves of cell c, b just under h
             // further on: with cells of exactly h, b is as near the plane between the

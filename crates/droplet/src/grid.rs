@@ -309,6 +309,7 @@ pub fn gather<T: Copy + Send + Sync>(data: &mut Vec<T>, scratch: &mut Vec<T>, pe
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_support::{lattice, random_points};
 
     /// Brute-force oracle: sorted neighbour list of every particle.
     fn brute_force(points: &[Vec3A], h: Real) -> Vec<Vec<usize>> {
@@ -339,17 +340,6 @@ mod tests {
         out
     }
 
-    fn lcg_points(n: usize, seed: u64, scale: Real) -> Vec<Vec3A> {
-        let mut s = seed;
-        let mut next = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 40) as Real / (1u64 << 24) as Real) * scale
-        };
-        (0..n).map(|_| Vec3A::new(next(), next(), next())).collect()
-    }
-
     #[test]
     fn matches_brute_force_on_random_points() {
         for (n, seed, scale, h) in [
@@ -357,7 +347,7 @@ mod tests {
             (2000, 2, 1.0, 0.07),
             (300, 3, 0.05, 0.1),
         ] {
-            let pts = lcg_points(n, seed, scale);
+            let pts = random_points(n, seed, scale);
             assert_eq!(via_grid(&pts, h), brute_force(&pts, h), "n={n} seed={seed}");
         }
     }
@@ -379,20 +369,13 @@ mod tests {
     #[test]
     fn points_on_cell_faces_and_corners() {
         let h = 0.125;
-        let mut pts = Vec::new();
-        for i in 0..5 {
-            for j in 0..5 {
-                for k in 0..5 {
-                    pts.push(Vec3A::new(i as Real, j as Real, k as Real) * h * 0.5);
-                }
-            }
-        }
+        let pts = lattice([5, 5, 5], h * 0.5);
         assert_eq!(via_grid(&pts, h), brute_force(&pts, h));
     }
 
     #[test]
     fn everything_in_one_cell_one_particle_and_none() {
-        let pts: Vec<Vec3A> = lcg_points(200, 7, 0.01);
+        let pts: Vec<Vec3A> = random_points(200, 7, 0.01);
         assert_eq!(via_grid(&pts, 0.5), brute_force(&pts, 0.5));
         let one = vec![Vec3A::new(3.0, -2.0, 1.0)];
         assert_eq!(via_grid(&one, 0.1), vec![vec![0]]);
@@ -401,7 +384,7 @@ mod tests {
 
     #[test]
     fn particles_far_apart_coarsen_the_grid_but_stay_exact() {
-        let mut pts = lcg_points(300, 11, 0.5);
+        let mut pts = random_points(300, 11, 0.5);
         pts.push(Vec3A::new(1.0e6, -3.0e6, 2.0e5));
         pts.push(Vec3A::new(1.0e6 + 0.01, -3.0e6, 2.0e5));
         let mut grid = Grid::default();
@@ -414,7 +397,7 @@ mod tests {
 
     #[test]
     fn permutation_sorts_by_bin_and_is_a_bijection() {
-        let pts = lcg_points(1000, 5, 1.0);
+        let pts = random_points(1000, 5, 1.0);
         let mut grid = Grid::default();
         grid.build(&pts, 0.1);
         let mut seen = vec![false; pts.len()];

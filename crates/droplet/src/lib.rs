@@ -25,6 +25,8 @@ pub mod scene;
 pub mod simulation;
 pub mod solver;
 pub mod surface;
+#[cfg(test)]
+mod test_support;
 pub mod validation;
 
 /// The floating-point type of the simulation state.
