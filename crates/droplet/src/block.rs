@@ -89,8 +89,9 @@ impl CellBlock {
         let mut k = 0;
         for range in ranges {
             let n = range.len();
-            let whole = if range.start + n.next_multiple_of(LANES) <= positions.len() {
-                n.next_multiple_of(LANES)
+            let rounded_up = n.next_multiple_of(LANES);
+            let whole = if range.start + rounded_up <= positions.len() {
+                rounded_up
             } else {
                 n - n % LANES
             };

@@ -162,7 +162,18 @@ impl Grid {
     /// Integer cell coordinates of a point, clamped to the grid (non-finite -> 0).
     #[inline(always)]
     fn cell_coords(&self, p: Vec3A) -> [u32; 3] {
-        let q = (p - self.origin) * self.inv_cell_size;
+        self.clamped_cell(self.cell_units(p))
+    }
+
+    /// A point in cell units from the grid's origin.
+    #[inline(always)]
+    fn cell_units(&self, p: Vec3A) -> Vec3A {
+        (p - self.origin) * self.inv_cell_size
+    }
+
+    /// The cell of a point in cell units, clamped to the grid.
+    #[inline(always)]
+    fn clamped_cell(&self, q: Vec3A) -> [u32; 3] {
         // `as u32` saturates: negative and NaN give 0. Written out: `[0, 1, 2].map(..)` was
         // a call per particle (not inlined).
         let [nx, ny, nz] = self.dims;
@@ -178,9 +189,9 @@ impl Grid {
     /// half when beyond it, lower half when before it, which keeps the pruning exact).
     #[inline(always)]
     fn bin_index(&self, p: Vec3A) -> u32 {
-        let c = self.cell_coords(p);
-        let qx = (p.x - self.origin.x) * self.inv_cell_size;
-        let upper = u32::from(qx - c[0] as Real >= 0.5);
+        let q = self.cell_units(p);
+        let c = self.clamped_cell(q);
+        let upper = u32::from(q.x - c[0] as Real >= 0.5);
         2 * (c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2])) + upper
     }
 
