@@ -23,6 +23,10 @@ pub const DEFAULT_SCENE_TOML: &str = include_str!("../../../scenes/default.toml"
 /// Largest particle count a scene may ask for unless it raises `simulation.max_particles`.
 pub const DEFAULT_MAX_PARTICLES: u64 = 20_000_000;
 
+/// Largest support radius, in particle spacings, a scene may ask for (about 4,000
+/// neighbours; SPH uses 2 to 2.5).
+pub const MAX_SUPPORT_RATIO: Real = 10.0;
+
 /// A scene file error: file, line, key and what would be valid.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[error("{file}:{line}: {key}: {message}")]
@@ -52,7 +56,8 @@ pub struct SimulationSection {
     pub time_step: Real,
     /// Simulated duration for `droplet run` (s). Default 2.
     pub duration: f64,
-    /// Refuse scenes with more particles than this. Default 20 000 000.
+    /// Refuse scenes with more fluid particles than this, or more boundary particles
+    /// (particle walls and obstacles, counted apart). Default 20 000 000.
     pub max_particles: u64,
 }
 
@@ -401,7 +406,7 @@ impl Scene {
             message: format!("cannot read the scene file: {e}"),
         })?;
         let base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        Self::parse(&text, &origin, base_dir)
+        Self::parse_in(&text, &origin, &base_dir)
     }
 
     /// The built-in default scene.
@@ -413,16 +418,23 @@ impl Scene {
     /// Parses and validates scene text; `origin` names it in error messages.
     /// Relative paths in it are resolved against the working directory.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, SceneError> {
-        Self::parse(text, origin, std::path::PathBuf::new())
+        Self::parse_in(text, origin, Path::new(""))
     }
 
-    fn parse(text: &str, origin: &str, base_dir: std::path::PathBuf) -> Result<Self, SceneError> {
+    /// Parses and validates scene text whose relative paths (obstacle meshes) are resolved
+    /// against `base_dir`; `origin` names it in error messages.
+    pub fn parse_in(text: &str, origin: &str, base_dir: &Path) -> Result<Self, SceneError> {
         let file: SceneFile = toml::from_str(text).map_err(|e| {
             let offset = e.span().map(|s| s.start).unwrap_or(0);
             SceneError {
                 file: origin.into(),
                 line: line_of_offset(text, offset),
-                key: key_at_offset(text, offset).unwrap_or_else(|| "(document)".into()),
+                key: if e.message().contains("missing field") {
+                    key_of_table_at(text, offset, e.message())
+                } else {
+                    key_at_offset(text, offset)
+                        .unwrap_or_else(|| key_of_table_at(text, offset, e.message()))
+                },
                 message: e.message().trim().to_string() + &hint_for(e.message()),
             }
         })?;
@@ -430,7 +442,7 @@ impl Scene {
             file,
             origin: origin.into(),
             text: text.into(),
-            base_dir,
+            base_dir: base_dir.to_path_buf(),
         };
         scene.validate()?;
         Ok(scene)
@@ -592,11 +604,21 @@ impl Scene {
                 ),
             ));
         }
+        if self.support_radius() > MAX_SUPPORT_RATIO * spacing {
+            return Err(self.error(
+                "simulation.support_radius",
+                format!(
+                    "{} m is more than {MAX_SUPPORT_RATIO} x particle_spacing {spacing} m: every \
+                     particle would have thousands of neighbours; use 2 to 2.5 x the spacing",
+                    self.support_radius()
+                ),
+            ));
+        }
         if f.fluid.is_empty() {
             return Err(self.error("fluid", "at least one [[fluid]] block is needed"));
         }
         let container = self.container();
-        self.solids()?;
+        let solids = self.solids()?;
         let b = &f.boundary;
         for (key, value) in [
             ("boundary.spacing", b.spacing),
@@ -624,6 +646,7 @@ impl Scene {
                 }
             }
         }
+        self.check_boundary_budget(&solids)?;
         let mut total: f64 = 0.0;
         for (b, block) in f.fluid.iter().enumerate() {
             let key = |k: &str| format!("fluid[{b}].{k}");
@@ -711,6 +734,42 @@ impl Scene {
                 format!(
                     "{spacing} m gives about {total:.3e} particles, more than max_particles = {}; \
                      use a larger spacing or raise simulation.max_particles",
+                    f.simulation.max_particles
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Refuses boundary samplings (particle walls, obstacles) that would need more
+    /// boundary particles than `simulation.max_particles`, before any is allocated.
+    fn check_boundary_budget(&self, solids: &[crate::boundary::Solid]) -> Result<(), SceneError> {
+        let f = &self.file;
+        let spacing = f.boundary.spacing.unwrap_or(f.simulation.particle_spacing);
+        let limit = f.simulation.max_particles as f64;
+        let mut parts: Vec<(String, f64)> = Vec::new();
+        if f.boundary.walls == crate::boundary::WallModel::Particles || !solids.is_empty() {
+            if f.boundary.walls == crate::boundary::WallModel::Particles {
+                let n = (f.container.size / spacing) as f64 + 2.0;
+                parts.push(("boundary.walls".into(), 6.0 * n * n));
+            }
+            for (k, s) in solids.iter().enumerate() {
+                parts.push((format!("obstacle[{k}]"), s.sample_count_bound(spacing)));
+            }
+        }
+        let total: f64 = parts.iter().map(|p| p.1).sum();
+        if total > limit {
+            let (key, largest) = parts
+                .iter()
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .expect("a total above the limit has parts");
+            return Err(self.error(
+                key,
+                format!(
+                    "the boundary would need about {total:.3e} boundary particles at spacing \
+                     {spacing} m ({largest:.3e} for this one), more than max_particles = {}; \
+                     use a larger boundary.spacing, a smaller solid, or raise \
+                     simulation.max_particles",
                     f.simulation.max_particles
                 ),
             ));
@@ -1075,6 +1134,40 @@ fn line_of_key(text: &str, path: &str) -> usize {
     best
 }
 
+/// The key of the table whose header is the last one at or before byte `offset`
+/// (`fluid[1]`, `material`, or the top level), with the field a "missing field `x`"
+/// message names appended: serde reports a missing field at its table, which
+/// [`key_at_offset`] cannot place when the table is one of an array of tables.
+fn key_of_table_at(text: &str, offset: usize, message: &str) -> String {
+    let before = &text[..offset.min(text.len())];
+    let line_end = text[before.len()..]
+        .find('\n')
+        .map_or(text.len(), |n| before.len() + n);
+    let mut table = String::new();
+    let mut counts = std::collections::HashMap::<String, usize>::new();
+    for line in text[..line_end].lines() {
+        let line = line.trim();
+        if let Some(name) = line.strip_prefix("[[").and_then(|l| l.split("]]").next()) {
+            let name = name.trim().to_string();
+            let n = counts.entry(name.clone()).or_insert(0);
+            table = format!("{name}[{n}]");
+            *n += 1;
+        } else if let Some(name) = line.strip_prefix('[').and_then(|l| l.split(']').next()) {
+            table = name.trim().to_string();
+        }
+    }
+    let field = message
+        .split_once("missing field `")
+        .and_then(|(_, rest)| rest.split_once('`'))
+        .map(|(f, _)| f);
+    match (table.is_empty(), field) {
+        (true, Some(f)) => f.to_string(),
+        (true, None) => "(document)".into(),
+        (false, Some(f)) => format!("{table}.{f}"),
+        (false, None) => table,
+    }
+}
+
 /// The dotted key whose value contains byte `offset` (the deepest one).
 fn key_at_offset(text: &str, offset: usize) -> Option<String> {
     use toml::de::{DeTable, DeValue};
@@ -1191,6 +1284,15 @@ mod tests {
         );
         let e = err("version = 1\n");
         assert!(e.message.contains("fluid"), "{e}");
+    }
+
+    #[test]
+    fn a_missing_field_in_an_array_of_tables_names_the_block() {
+        let e = err(&format!("{MINIMAL}[[obstacle]]\nradius = 0.1\n"));
+        assert_eq!(e.key, "obstacle[0].shape", "{e}");
+        assert_eq!(e.line, 6, "{e}");
+        let e = err("version = 1\n[[fluid]]\nmin = [0,0,0]\nmax = [0.1,0.1,0.1]\n");
+        assert_eq!(e.key, "fluid[0].shape", "{e}");
     }
 
     #[test]

@@ -519,6 +519,53 @@ impl Solid {
         self.signed_distance(x).0 < 0.0
     }
 
+    /// An upper estimate of `sample_surface(spacing).len()`, computed without sampling
+    /// (scene validation refuses solids that would need more boundary particles than the
+    /// particle budget before it allocates them): the surface area over `spacing²`, twice,
+    /// plus the bounding box's extents over `spacing` (thin cylinders and boxes place a
+    /// ring or a row of points per step along their length), plus, for meshes, every
+    /// vertex and every triangle's subdivision.
+    pub fn sample_count_bound(&self, spacing: Real) -> f64 {
+        let s = f64::from(spacing);
+        let area = match self {
+            Solid::Box { half_extents, .. } => {
+                let h = half_extents.abs().as_dvec3();
+                8.0 * (h.x * h.y + h.y * h.z + h.z * h.x)
+            }
+            Solid::Sphere { radius, .. } => 4.0 * PI * f64::from(*radius).powi(2),
+            Solid::Cylinder {
+                radius,
+                half_height,
+                ..
+            } => {
+                let (r, l) = (f64::from(*radius), 2.0 * f64::from(*half_height));
+                TAU * r * l + TAU * r * r
+            }
+            Solid::Mesh(mesh) => {
+                let per_triangle: f64 = mesh
+                    .triangles
+                    .iter()
+                    .map(|tri| {
+                        let [a, b, c] = tri.map(|k| mesh.vertices[k as usize]);
+                        let longest = a.distance(b).max(b.distance(c)).max(c.distance(a));
+                        let n = (f64::from(longest) / s).ceil() + 1.0;
+                        // Interior grid points plus the triangle's three edges.
+                        0.5 * n * n + 3.0 * n
+                    })
+                    .sum();
+                return mesh.vertices.len() as f64 + per_triangle;
+            }
+        };
+        let (lo, hi) = self.bounds();
+        let extent = (hi - lo).as_dvec3();
+        let count = 2.0 * area / (s * s) + 4.0 * (extent.x + extent.y + extent.z) / s + 8.0;
+        if count.is_finite() {
+            count
+        } else {
+            f64::INFINITY
+        }
+    }
+
     /// Axis-aligned bounds (min, max), m.
     pub fn bounds(&self) -> (Vec3A, Vec3A) {
         match self {
