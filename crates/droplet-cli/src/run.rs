@@ -30,9 +30,18 @@ pub struct RunArgs {
     /// Simulated time to run, in seconds (instead of the scene's `simulation.duration`).
     #[arg(long)]
     pub duration: Option<f64>,
-    /// Output directory (default: the scene's `output.directory`, `out`).
+    /// Output directory (default: the scene's `output.directory`, `out`). A directory that
+    /// already holds droplet outputs (frames, meshes, summary.json) is refused; see
+    /// --overwrite.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Replace the outputs of an earlier run in the output directory: before starting,
+    /// remove its droplet outputs (frame_*.ply, frame_*.vtp, frames.pvd, mesh_*.ply|obj|vtp,
+    /// meshes.pvd, summary.json) and the `.NAME.tmp` files a killed run left behind.
+    /// Nothing else in the directory is touched. Without it, a run into a directory that
+    /// holds such outputs stops with an error.
+    #[arg(long)]
+    pub overwrite: bool,
     /// Frame format (default: the scene's `output.format`, `ply`).
     #[arg(long, value_enum)]
     pub format: Option<Format>,
@@ -119,6 +128,131 @@ fn write_frame(dir: &Path, index: u64, format: Format, sim: &Simulation) -> anyh
     Ok(name)
 }
 
+/// Which droplet output a file named `name` is: "frame", "mesh", or the name itself for
+/// `frames.pvd`, `meshes.pvd` and `summary.json`; `None` for anything else.
+fn output_kind(name: &str) -> Option<&str> {
+    let ext = |exts: &[&str]| exts.iter().any(|e| name.ends_with(e));
+    if name.starts_with("frame_") && ext(&[".ply", ".vtp"]) {
+        Some("frame")
+    } else if name.starts_with("mesh_") && ext(&[".ply", ".obj", ".vtp"]) {
+        Some("mesh")
+    } else if ["frames.pvd", "meshes.pvd", "summary.json"].contains(&name) {
+        Some(name)
+    } else {
+        None
+    }
+}
+
+/// The droplet outputs an earlier run left in an output directory (not looking into
+/// sub-directories): what a run refuses to mix its own outputs with, and what
+/// `--overwrite` removes, along with the `.NAME.tmp` files of a killed run (NAME one of
+/// those outputs). A run ignores such temporary files: it never reads them, and writing
+/// NAME again replaces them.
+#[derive(Debug, Default)]
+struct EarlierOutputs {
+    /// Output files, each with its [`output_kind`].
+    outputs: Vec<(String, PathBuf)>,
+    /// Left-over temporary files.
+    temporary: Vec<PathBuf>,
+}
+
+impl EarlierOutputs {
+    /// Lists the droplet outputs in `dir` (none when it does not exist).
+    fn find(dir: &Path) -> anyhow::Result<Self> {
+        let mut found = EarlierOutputs::default();
+        let context = || format!("reading output directory {}", dir.display());
+        let entries = match std::fs::read_dir(dir) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(found),
+            entries => entries.with_context(context)?,
+        };
+        for entry in entries {
+            let entry = entry.with_context(context)?;
+            let name = entry.file_name();
+            let Some(name) = name.to_str() else { continue };
+            if entry.file_type().with_context(context)?.is_dir() {
+                continue;
+            }
+            let temporary = name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp"));
+            if temporary.and_then(output_kind).is_some() {
+                found.temporary.push(entry.path());
+            } else if let Some(kind) = output_kind(name) {
+                found.outputs.push((kind.to_string(), entry.path()));
+            }
+        }
+        Ok(found)
+    }
+
+    /// What was found, as in "12 frame files, 12 mesh files, frames.pvd and summary.json".
+    fn describe(&self) -> String {
+        let count = |kind: &str| self.outputs.iter().filter(|(k, _)| k == kind).count();
+        let mut parts = Vec::new();
+        for kind in ["frame", "mesh"] {
+            match count(kind) {
+                0 => {}
+                1 => parts.push(format!("1 {kind} file")),
+                n => parts.push(format!("{n} {kind} files")),
+            }
+        }
+        for name in ["frames.pvd", "meshes.pvd", "summary.json"] {
+            if count(name) > 0 {
+                parts.push(name.to_string());
+            }
+        }
+        match parts.split_last() {
+            Some((last, rest)) if !rest.is_empty() => format!("{} and {last}", rest.join(", ")),
+            _ => parts.concat(),
+        }
+    }
+
+    /// An error naming `dir`, what it holds and the way out, if it holds any outputs.
+    fn refuse(&self, dir: &Path) -> anyhow::Result<()> {
+        if self.outputs.is_empty() {
+            return Ok(());
+        }
+        let unfinished = if self.outputs.iter().any(|(k, _)| k == "summary.json") {
+            ""
+        } else {
+            " (no summary.json: that run did not finish)"
+        };
+        bail!(
+            "output directory {} already holds {} from an earlier run{unfinished}; pass \
+             --overwrite to replace them, or choose another --out",
+            dir.display(),
+            self.describe()
+        );
+    }
+
+    /// Removes the outputs and left-over temporary files (`--overwrite`), and says so.
+    fn remove(&self, dir: &Path) -> anyhow::Result<()> {
+        let outputs = self.outputs.iter().map(|(_, path)| path);
+        for path in outputs.chain(&self.temporary) {
+            match std::fs::remove_file(path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(e).with_context(|| format!("removing {}", path.display()));
+                }
+                _ => {}
+            }
+        }
+        let mut what: Vec<String> = Vec::new();
+        if !self.outputs.is_empty() {
+            what.push(self.describe());
+        }
+        match self.temporary.len() {
+            0 => {}
+            1 => what.push("1 left-over temporary file".into()),
+            n => what.push(format!("{n} left-over temporary files")),
+        }
+        if !what.is_empty() {
+            eprintln!(
+                "droplet: --overwrite: removed {} from {}",
+                what.join(" and "),
+                dir.display()
+            );
+        }
+        Ok(())
+    }
+}
+
 fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
     let file = &scene.file;
     let dt = file.simulation.time_step as f64;
@@ -154,10 +288,18 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(&file.output.directory));
+    // Refuse before the (possibly long) build; remove only once the scene is built.
+    let earlier = EarlierOutputs::find(&dir)?;
+    if !args.overwrite {
+        earlier.refuse(&dir)?;
+    }
     std::fs::create_dir_all(&dir)
         .with_context(|| format!("creating output directory {}", dir.display()))?;
 
     let mut sim = scene.build()?;
+    if args.overwrite {
+        earlier.remove(&dir)?;
+    }
     let label = file.name.clone().unwrap_or_else(|| scene.origin.clone());
     eprintln!(
         "droplet: {label}: {} particles, {}, {} threads, output {}",

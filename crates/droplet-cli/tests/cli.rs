@@ -155,6 +155,7 @@ fn help_explains_every_option() {
         "--steps",
         "--duration",
         "--out",
+        "--overwrite",
         "--format",
         "--every",
         "--threads",
