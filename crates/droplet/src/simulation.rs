@@ -479,8 +479,11 @@ impl Simulation {
     /// Sets the camera's up vector, used by [`GravityMode::FollowCamera`]; call it before
     /// each frame. A zero or non-finite vector is ignored.
     pub fn set_camera_up(&mut self, up: Vec3A) {
-        if up.is_finite() && up.length_squared() > 0.0 {
-            self.camera_up = up.normalize();
+        // Scaled by its largest component first: the squared length of a vector with
+        // components near 1e20 (or 1e-20) overflows (underflows) in f32.
+        let largest = up.abs().max_element();
+        if up.is_finite() && largest > 0.0 {
+            self.camera_up = (up / largest).normalize();
         }
     }
 
