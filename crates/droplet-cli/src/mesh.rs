@@ -80,8 +80,9 @@ impl MeshParamArgs {
 /// Options of `droplet mesh`.
 #[derive(Args, Debug)]
 pub struct MeshArgs {
-    /// Particle frames (binary PLY written by `droplet run`, or any binary little-endian
-    /// PLY with float x y z vertex properties). `frame_000012.ply` gives `mesh_000012.*`.
+    /// Particle frames: binary PLY (written by `droplet run`, or any binary little-endian
+    /// PLY with float x y z vertex properties) or VTK PolyData `.vtp` (`run --format vtk`).
+    /// `frame_000012.ply` gives `mesh_000012.*`.
     #[arg(required = true, value_name = "FRAMES")]
     pub frames: Vec<PathBuf>,
     /// Output directory (created if missing).
@@ -144,6 +145,18 @@ fn frame_time(path: &Path) -> Option<f64> {
     words.next()?.parse().ok()
 }
 
+/// The particle positions of a frame file: VTK PolyData for `.vtp`, PLY otherwise.
+fn read_frame(path: &Path) -> std::io::Result<Vec<[f32; 3]>> {
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("vtp"))
+    {
+        droplet::io::vtk::read_positions(path)
+    } else {
+        droplet::io::ply::read_positions(path)
+    }
+}
+
 /// Runs `droplet mesh`.
 pub fn mesh(args: MeshArgs) -> anyhow::Result<()> {
     let params = args.params.params()?;
@@ -189,7 +202,7 @@ pub fn mesh(args: MeshArgs) -> anyhow::Result<()> {
             .map(|(index, frame)| -> anyhow::Result<(f64, String, usize)> {
                 let name = mesh_name(frame, args.format);
                 let path = args.out.join(&name);
-                let positions = droplet::io::ply::read_positions(frame)
+                let positions = read_frame(frame)
                     .with_context(|| format!("reading particle frame {}", frame.display()))?;
                 let frame_started = Instant::now();
                 let mesh = mesh_frame(&positions, &params, &path, args.format)?;

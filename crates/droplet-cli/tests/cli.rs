@@ -93,6 +93,20 @@ fn run_writes_vtk_with_a_collection() {
     assert_eq!(pvd.matches("<DataSet").count(), 3);
     let vtp = std::fs::read_to_string(out.join("frame_000002.vtp")).unwrap();
     assert!(vtp.contains("<VTKFile") && vtp.contains("PolyData"));
+    // `droplet mesh` reads the VTK frames too: the same mesh as from the PLY of the same
+    // state would be, so here a closed, non-empty surface.
+    let frame = out.join("frame_000002.vtp");
+    let meshes = dir.path().join("meshes");
+    let status = droplet()
+        .arg("mesh")
+        .arg(&frame)
+        .arg("--out")
+        .arg(&meshes)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let mesh = std::fs::read(meshes.join("mesh_000002.ply")).unwrap();
+    assert!(mesh.len() > 1000, "a mesh of {} bytes", mesh.len());
 }
 
 #[test]

@@ -48,17 +48,23 @@ pub fn save_frame(path: &Path, frame: &Frame) -> std::io::Result<()> {
     write_atomically(path, |w| write_frame(w, frame))
 }
 
-/// Reads the positions (and, if present, all eight droplet properties) of a binary
-/// little-endian PLY written by [`write_frame`] or any file whose vertex element has
-/// float properties `x y z` (other float properties are skipped).
+/// Reads the positions of a binary little-endian PLY written by [`write_frame`] or any
+/// file whose vertex element has float properties `x y z` (other float properties are
+/// skipped). See [`parse_positions`].
 pub fn read_positions(path: &Path) -> std::io::Result<Vec<[f32; 3]>> {
     let bytes = std::fs::read(path)?;
-    let bad = |m: &str| {
+    parse_positions(&bytes).map_err(|m| {
         std::io::Error::new(
             std::io::ErrorKind::InvalidData,
             format!("{}: {m}", path.display()),
         )
-    };
+    })
+}
+
+/// The positions in the bytes of a binary little-endian PLY, or what is wrong with it.
+/// Never panics, whatever the bytes (fuzzed in `tests/fuzz_readers.rs`).
+pub fn parse_positions(bytes: &[u8]) -> Result<Vec<[f32; 3]>, String> {
+    let bad = |m: &str| m.to_string();
     let end = bytes
         .windows(11)
         .position(|w| w == b"end_header\n")
@@ -95,7 +101,8 @@ pub fn read_positions(path: &Path) -> std::io::Result<Vec<[f32; 3]>> {
     let (ix, iy, iz) = (index("x")?, index("y")?, index("z")?);
     let body = &bytes[end + 11..];
     let stride = 4 * props.len();
-    if body.len() < n * stride {
+    // `n` comes from the file: a huge count must not overflow the length check.
+    if n.checked_mul(stride).is_none_or(|len| body.len() < len) {
         return Err(bad("file is shorter than its header says"));
     }
     let f = |rec: &[u8], k: usize| f32::from_le_bytes(rec[4 * k..4 * k + 4].try_into().unwrap());

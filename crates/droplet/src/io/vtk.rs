@@ -70,3 +70,48 @@ pub fn save_collection(path: &Path, entries: &[(f64, String)]) -> std::io::Resul
     xml.push_str("  </Collection>\n</VTKFile>\n");
     write_atomically(path, |w| w.write_all(xml.as_bytes()))
 }
+
+/// Reads the point positions of a VTK XML PolyData file (`.vtp`, as [`save_frame`] writes
+/// it, or any PolyData with inline float or double points). See [`parse_positions`].
+pub fn read_positions(path: &Path) -> std::io::Result<Vec<[f32; 3]>> {
+    let bytes = std::fs::read(path)?;
+    parse_positions(&bytes).map_err(|m| {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("{}: {m}", path.display()),
+        )
+    })
+}
+
+/// The point positions in the bytes of a `.vtp` file, or what is wrong with it. Never
+/// panics, whatever the bytes (fuzzed in `tests/fuzz_readers.rs`): a panic inside the
+/// XML parser is caught and reported as an error.
+pub fn parse_positions(bytes: &[u8]) -> Result<Vec<[f32; 3]>, String> {
+    let parsed = std::panic::catch_unwind(|| {
+        Vtk::parse_xml(std::io::BufReader::new(bytes)).map_err(|e| e.to_string())
+    })
+    .map_err(|_| "malformed VTK file (the reader gave up)".to_string())??;
+    let pieces = match parsed.data {
+        DataSet::PolyData { pieces, .. } => pieces,
+        _ => return Err("not a PolyData file".into()),
+    };
+    let mut out = Vec::new();
+    for piece in pieces {
+        let vtkio::model::Piece::Inline(piece) = piece else {
+            return Err("only inline pieces are read".into());
+        };
+        let points: Vec<f32> = match piece.points {
+            IOBuffer::F32(v) => v,
+            IOBuffer::F64(v) => v.into_iter().map(|x| x as f32).collect(),
+            _ => return Err("points must be float or double".into()),
+        };
+        if !points.len().is_multiple_of(3) {
+            return Err(format!(
+                "{} point coordinates is not a multiple of 3",
+                points.len()
+            ));
+        }
+        out.extend(points.chunks_exact(3).map(|p| [p[0], p[1], p[2]]));
+    }
+    Ok(out)
+}
