@@ -127,6 +127,28 @@ pub const MIN_SPEED: f64 = 1e-3;
 pub const MAX_SPEED: f64 = 100.0;
 
 impl Control {
+    /// Whether the control is a bare `{"type": ...}` (a unit variant). Exhaustive on
+    /// purpose: a new control must say.
+    fn takes_no_fields(&self) -> bool {
+        match self {
+            Control::Pause
+            | Control::Resume
+            | Control::Step
+            | Control::Reset
+            | Control::ListScenes => true,
+            Control::Gravity { .. }
+            | Control::CameraUp { .. }
+            | Control::BoxRotation { .. }
+            | Control::BoxAngularVelocity { .. }
+            | Control::Params { .. }
+            | Control::Spacing { .. }
+            | Control::Scene { .. }
+            | Control::Color { .. }
+            | Control::Encoding { .. }
+            | Control::Speed { .. } => false,
+        }
+    }
+
     /// The `type` string of the message (for acknowledgements and logs).
     pub fn name(&self) -> &'static str {
         match self {
@@ -157,7 +179,22 @@ pub fn parse_control(text: &str) -> Result<Control, String> {
             text.len()
         ));
     }
-    serde_json::from_str(text).map_err(|e| format!("invalid control message: {e}"))
+    let invalid = |e: serde_json::Error| format!("invalid control message: {e}");
+    let control: Control = serde_json::from_str(text).map_err(invalid)?;
+    // serde does not apply `deny_unknown_fields` to the unit variants of an internally
+    // tagged enum (serde-rs/serde#2123, #2294): `{"type":"pause","extra":1}` parses as a
+    // pause. Those controls take nothing but their `type`; check it here.
+    if control.takes_no_fields() {
+        let keys: std::collections::BTreeMap<String, serde::de::IgnoredAny> =
+            serde_json::from_str(text).map_err(invalid)?;
+        if let Some(key) = keys.keys().find(|k| k.as_str() != "type") {
+            return Err(format!(
+                "invalid control message: unknown field `{key}`: `{}` takes no fields",
+                control.name()
+            ));
+        }
+    }
+    Ok(control)
 }
 
 /// Gravity in a state message.
@@ -427,6 +464,29 @@ mod tests {
         );
         assert!(parse_control(r#"{"type":"gravity","mode":"sideways"}"#).is_err());
         assert!(parse_control(r#"{"mode":"off"}"#).is_err());
+        // Unknown keys are refused for every control, the bare ones included (serde
+        // alone lets those through: serde-rs/serde#2123).
+        for text in [
+            r#"{"type":"pause","extra":1}"#,
+            r#"{"type":"resume","extra":null}"#,
+            r#"{"type":"step","n":10}"#,
+            r#"{"type":"reset","hard":true}"#,
+            r#"{"type":"list_scenes","filter":"x"}"#,
+            r#"{"type":"speed","speed":1,"extra":1}"#,
+            r#"{"type":"speed","extra":1}"#,
+            r#"{"type":"gravity","mode":"off","extra":1}"#,
+            r#"{"type":"camera_up","up":[0,1,0],"extra":1}"#,
+            r#"{"type":"box_rotation","quaternion":[0,0,0,1],"extra":1}"#,
+            r#"{"type":"box_angular_velocity","omega":[0,0,1],"extra":1}"#,
+            r#"{"type":"params","extra":1}"#,
+            r#"{"type":"spacing","particle_spacing":0.03,"extra":1}"#,
+            r#"{"type":"scene","name":"dam_break","extra":1}"#,
+            r#"{"type":"color","by":"density","extra":1}"#,
+            r#"{"type":"encoding","compact":true,"extra":1}"#,
+        ] {
+            let e = parse_control(text).expect_err(text);
+            assert!(e.contains("unknown field"), "{text}: {e}");
+        }
         let big = format!(r#"{{"type":"pause","x":"{}"}}"#, "a".repeat(70_000));
         assert!(parse_control(&big).unwrap_err().contains("limit"));
     }
