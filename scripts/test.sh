@@ -4,6 +4,12 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# --long: the long forms of the reliability tests (10^5 steps per solver in a spinning
+# box, a one-minute soak of the viewer server, 20,000 fuzzed scenes); see docs/reliability.md.
+if [ "${1:-}" = "--long" ]; then
+  export DROPLET_LONG_STEPS=100000 DROPLET_SOAK_SECONDS=60 DROPLET_FUZZ_CASES=20000
+fi
+
 echo "== format and lints"
 cargo fmt --all -- --check
 cargo clippy --release --workspace --all-targets -- -D warnings

@@ -93,6 +93,10 @@ pub struct Summary {
     /// Fluid particles found inside obstacles and put back by the safety net, summed over
     /// the steps (0 when the boundary particles hold; docs/boundaries.md).
     pub boundary_corrections: u64,
+    /// Fluid particles clamped back into the box, summed over the steps: wall contacts
+    /// with `walls = "planes"`; with particle walls a safety net that stays 0 when the
+    /// boundary particles hold.
+    pub wall_clamps: u64,
     /// Threads used.
     pub threads: usize,
     /// "completed" or the blow-up message.
@@ -346,7 +350,7 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
     let mut stepping = 0.0f64;
     let mut status = "completed".to_string();
     let mut warned_cfl = false;
-    let (mut corrections, mut warned_corrections) = (0u64, false);
+    let (mut corrections, mut warned_corrections, mut wall_clamps) = (0u64, false, 0u64);
     let mut next_frame_time = frame_interval.unwrap_or(f64::INFINITY);
     let mut k = 0u64;
     loop {
@@ -366,6 +370,7 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
                 max_density_error = max_density_error.max(r.max_density_error);
                 max_speed = max_speed.max(r.max_speed);
                 corrections += r.boundary_corrections as u64;
+                wall_clamps += r.wall_clamps as u64;
                 if r.boundary_corrections > 0 && !warned_corrections {
                     warned_corrections = true;
                     progress.println(&format!(
@@ -431,6 +436,7 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
         frames,
         cfl_exceeded_steps: cfl_steps,
         boundary_corrections: corrections,
+        wall_clamps,
         threads: rayon::current_num_threads(),
         status: status.clone(),
     };

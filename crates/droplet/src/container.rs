@@ -102,14 +102,15 @@ impl BoxFrame {
     }
 
     /// Clamps `x` into the box and reflects the normal component of the velocity relative
-    /// to the wall, `u = v - omega x (x - c)`, with the restitution coefficient.
+    /// to the wall, `u = v - omega x (x - c)`, with the restitution coefficient. Returns
+    /// whether the particle was outside (and so moved).
     #[inline(always)]
-    pub fn collide(&self, x: &mut Vec3A, v: &mut Vec3A) {
+    pub fn collide(&self, x: &mut Vec3A, v: &mut Vec3A) -> bool {
         let r = *x - self.center;
         let y = self.to_box * r;
         let l = self.half_size;
         if y.abs().max_element() <= l {
-            return;
+            return false;
         }
         let wall_velocity = self.angular_velocity.cross(r);
         let mut u = self.to_box * (*v - wall_velocity);
@@ -130,6 +131,7 @@ impl BoxFrame {
         let r_new = self.to_world * y;
         *x = self.center + r_new;
         *v = self.to_world * u + self.angular_velocity.cross(r_new);
+        true
     }
 }
 
@@ -144,7 +146,7 @@ mod tests {
         let f = b.frame();
         let mut x = Vec3A::new(1.2, 0.0, 0.0);
         let mut v = Vec3A::new(2.0, 1.0, 0.0);
-        f.collide(&mut x, &mut v);
+        assert!(f.collide(&mut x, &mut v));
         assert_eq!(x, Vec3A::new(1.0, 0.0, 0.0));
         assert_eq!(v, Vec3A::new(-1.0, 1.0, 0.0));
     }

@@ -196,6 +196,11 @@ pub struct StepReport {
     /// Fluid particles found inside an obstacle after the position update and put back
     /// by the safety net (`crate::boundary`); zero when the boundary particles hold.
     pub boundary_corrections: usize,
+    /// Fluid particles found outside the box after the position update and clamped back
+    /// onto its walls. With `walls = "planes"` the clamp is the wall model, and this counts
+    /// wall contacts; with boundary-particle walls it is a safety net, and zero when the
+    /// boundary particles hold.
+    pub wall_clamps: usize,
 }
 
 /// A step that could not be completed because the state blew up.
@@ -933,8 +938,8 @@ impl Simulation {
         let margin = 0.1 * self.params.support_radius;
         let p = &mut self.particles;
         // Per particle: (speed, compression, first non-finite slot, safety-net corrections,
-        // |a|).
-        let (max_speed, max_density_error, bad, corrections, max_acceleration) =
+        // |a|, wall clamps).
+        let (max_speed, max_density_error, bad, corrections, max_acceleration, clamped) =
             (&mut p.x, &mut p.v, &p.acceleration, &p.density)
                 .into_par_iter()
                 .enumerate()
@@ -943,7 +948,7 @@ impl Simulation {
                     let a_len = a.length();
                     *v += dt * *a;
                     *x += dt * *v;
-                    frame.collide(x, v);
+                    let clamped = frame.collide(x, v);
                     let corrected = boundary.is_some_and(|b| b.push_out(&container, margin, x, v));
                     let finite = x.is_finite() && v.is_finite();
                     (
@@ -952,10 +957,11 @@ impl Simulation {
                         if finite { usize::MAX } else { i },
                         corrected as usize,
                         a_len,
+                        clamped as usize,
                     )
                 })
                 .reduce(
-                    || (0.0, 0.0, usize::MAX, 0, 0.0),
+                    || (0.0, 0.0, usize::MAX, 0, 0.0, 0),
                     |a, b| {
                         (
                             a.0.max(b.0),
@@ -963,6 +969,7 @@ impl Simulation {
                             a.2.min(b.2),
                             a.3 + b.3,
                             a.4.max(b.4),
+                            a.5 + b.5,
                         )
                     },
                 );
@@ -984,6 +991,7 @@ impl Simulation {
             cfl_exceeded: dt > cfl,
             cfl_time_step: cfl,
             boundary_corrections: corrections,
+            wall_clamps: clamped,
         };
         self.last_report = report;
         self.check_health(bad, &report)?;
