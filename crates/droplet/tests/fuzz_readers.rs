@@ -145,16 +145,19 @@ fn valid_frames_read_back_exactly() {
     }
 }
 
-#[test]
-fn damaged_ply_frames_never_panic() {
+/// A frame reader: positions, or what is wrong.
+type Parser = fn(&[u8]) -> Result<Vec<[f32; 3]>, String>;
+
+/// Damages `valid` in 1 to 3 ways per case and parses it: no panic, a bounded result or
+/// an error message, and both outcomes seen.
+fn fuzz_damaged(what: &str, valid: &[u8], parse: Parser) {
     let (read, refused) = (std::cell::Cell::new(0u32), std::cell::Cell::new(0u32));
-    let valid = ply_bytes(&frame(40));
     proptest!(config(), |(damages in prop::collection::vec(damage(), 1..4))| {
-        let mut bytes = valid.clone();
+        let mut bytes = valid.to_vec();
         for d in &damages {
             apply(&mut bytes, d);
         }
-        match ply::parse_positions(&bytes) {
+        match parse(&bytes) {
             Ok(points) => {
                 check_bounded(&points, &bytes);
                 read.set(read.get() + 1);
@@ -165,30 +168,17 @@ fn damaged_ply_frames_never_panic() {
             }
         }
     });
-    report("ply", read.get(), refused.get());
+    report(what, read.get(), refused.get());
+}
+
+#[test]
+fn damaged_ply_frames_never_panic() {
+    fuzz_damaged("ply", &ply_bytes(&frame(40)), ply::parse_positions);
 }
 
 #[test]
 fn damaged_vtk_frames_never_panic() {
-    let (read, refused) = (std::cell::Cell::new(0u32), std::cell::Cell::new(0u32));
-    let valid = vtp_bytes(&frame(40));
-    proptest!(config(), |(damages in prop::collection::vec(damage(), 1..4))| {
-        let mut bytes = valid.clone();
-        for d in &damages {
-            apply(&mut bytes, d);
-        }
-        match vtk::parse_positions(&bytes) {
-            Ok(points) => {
-                check_bounded(&points, &bytes);
-                read.set(read.get() + 1);
-            }
-            Err(message) => {
-                assert!(!message.is_empty());
-                refused.set(refused.get() + 1);
-            }
-        }
-    });
-    report("vtk", read.get(), refused.get());
+    fuzz_damaged("vtk", &vtp_bytes(&frame(40)), vtk::parse_positions);
 }
 
 #[test]

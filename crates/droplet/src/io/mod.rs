@@ -5,6 +5,21 @@ pub mod vtk;
 use std::io::Write;
 use std::path::Path;
 
+/// Reads the file at `path` and parses it with `parse`; a parse error becomes an
+/// `InvalidData` error naming the file.
+pub(crate) fn read_and_parse<T>(
+    path: &Path,
+    parse: impl FnOnce(&[u8]) -> Result<T, String>,
+) -> std::io::Result<T> {
+    let bytes = std::fs::read(path)?;
+    parse(&bytes).map_err(|m| {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("{}: {m}", path.display()),
+        )
+    })
+}
+
 /// Writes a file atomically: the bytes go to a temporary file in the same directory,
 /// which is flushed, synced and renamed over `path`, so a crash never leaves a torn file.
 pub fn write_atomically(

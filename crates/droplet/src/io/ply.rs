@@ -52,13 +52,7 @@ pub fn save_frame(path: &Path, frame: &Frame) -> std::io::Result<()> {
 /// file whose vertex element has float properties `x y z` (other float properties are
 /// skipped). See [`parse_positions`].
 pub fn read_positions(path: &Path) -> std::io::Result<Vec<[f32; 3]>> {
-    let bytes = std::fs::read(path)?;
-    parse_positions(&bytes).map_err(|m| {
-        std::io::Error::new(
-            std::io::ErrorKind::InvalidData,
-            format!("{}: {m}", path.display()),
-        )
-    })
+    super::read_and_parse(path, parse_positions)
 }
 
 /// The positions in the bytes of a binary little-endian PLY, or what is wrong with it.

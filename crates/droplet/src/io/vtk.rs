@@ -74,13 +74,7 @@ pub fn save_collection(path: &Path, entries: &[(f64, String)]) -> std::io::Resul
 /// Reads the point positions of a VTK XML PolyData file (`.vtp`, as [`save_frame`] writes
 /// it, or any PolyData with inline float or double points). See [`parse_positions`].
 pub fn read_positions(path: &Path) -> std::io::Result<Vec<[f32; 3]>> {
-    let bytes = std::fs::read(path)?;
-    parse_positions(&bytes).map_err(|m| {
-        std::io::Error::new(
-            std::io::ErrorKind::InvalidData,
-            format!("{}: {m}", path.display()),
-        )
-    })
+    super::read_and_parse(path, parse_positions)
 }
 
 /// The point positions in the bytes of a `.vtp` file, or what is wrong with it. Never
