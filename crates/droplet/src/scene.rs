@@ -1134,6 +1134,9 @@ fn line_of_key(text: &str, path: &str) -> usize {
     best
 }
 
+/// The keys [`SceneFile`] requires (no serde default).
+const TOP_LEVEL_REQUIRED: [&str; 2] = ["version", "fluid"];
+
 /// The key of the table whose header is the last one at or before byte `offset`
 /// (`fluid[1]`, `material`, or the top level), with the field a "missing field `x`"
 /// message names appended: serde reports a missing field at its table, which
@@ -1160,6 +1163,11 @@ fn key_of_table_at(text: &str, offset: usize, message: &str) -> String {
         .split_once("missing field `")
         .and_then(|(_, rest)| rest.split_once('`'))
         .map(|(f, _)| f);
+    // The top level's required keys: serde reports them missing at offset 0, which may be
+    // the first table's header.
+    if let Some(f) = field.filter(|f| TOP_LEVEL_REQUIRED.contains(f)) {
+        return f.to_string();
+    }
     match (table.is_empty(), field) {
         (true, Some(f)) => f.to_string(),
         (true, None) => "(document)".into(),
@@ -1293,6 +1301,11 @@ mod tests {
         assert_eq!(e.line, 6, "{e}");
         let e = err("version = 1\n[[fluid]]\nmin = [0,0,0]\nmax = [0.1,0.1,0.1]\n");
         assert_eq!(e.key, "fluid[0].shape", "{e}");
+        // A missing top-level key is named as such, not inside the last table.
+        let e = err("version = 1\n[material]\nviscosity = 1.0\n");
+        assert_eq!(e.key, "fluid", "{e}");
+        let e = err("[material]\nviscosity = 1.0\n[[fluid]]\nshape = \"box\"\n");
+        assert_eq!(e.key, "version", "{e}");
     }
 
     #[test]
