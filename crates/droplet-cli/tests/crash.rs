@@ -328,6 +328,26 @@ fn snapshot(dir: &Path) -> BTreeMap<String, (u64, SystemTime)> {
         .collect()
 }
 
+/// `droplet run SCENE --steps STEPS --every 1 --threads 1 (the kind's flags) --out OUT`.
+fn run_command(scene: &Path, out: &Path, kind: Kind, steps: u64) -> Command {
+    let mut command = droplet();
+    command
+        .arg("run")
+        .arg(scene)
+        .args([
+            "--steps",
+            &steps.to_string(),
+            "--every",
+            "1",
+            "--threads",
+            "1",
+        ])
+        .args(kind.args())
+        .arg("--out")
+        .arg(out);
+    command
+}
+
 /// Restarts into the killed run's `out`: refused without --overwrite (nothing touched),
 /// then a clean run of `steps` steps with it. Returns the frames of the new run.
 fn restart(scene: &Path, out: &Path, kind: Kind, steps: u64) -> usize {
@@ -336,21 +356,7 @@ fn restart(scene: &Path, out: &Path, kind: Kind, steps: u64) -> usize {
     let stale_tmp = format!(".frame_999999.{}.tmp", kind.frame_extension());
     std::fs::write(out.join(&stale_tmp), "half a frame").unwrap();
     let run = |overwrite: bool| {
-        let mut command = droplet();
-        command
-            .arg("run")
-            .arg(scene)
-            .args([
-                "--steps",
-                &steps.to_string(),
-                "--every",
-                "1",
-                "--threads",
-                "1",
-            ])
-            .args(kind.args())
-            .arg("--out")
-            .arg(out);
+        let mut command = run_command(scene, out, kind, steps);
         if overwrite {
             command.arg("--overwrite");
         }
@@ -450,20 +456,7 @@ fn crash(kind: Kind, kills: usize, seed: u64, short_steps: (u64, u64), restart_s
             _ => 1_000_000,
         };
         attempt += 1;
-        let mut child = droplet()
-            .arg("run")
-            .arg(&scene)
-            .args([
-                "--steps",
-                &steps.to_string(),
-                "--every",
-                "1",
-                "--threads",
-                "1",
-            ])
-            .args(kind.args())
-            .arg("--out")
-            .arg(&out)
+        let mut child = run_command(&scene, &out, kind, steps)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
