@@ -64,24 +64,8 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use tokio_tungstenite::tungstenite::Message;
 
-/// A small scene: a ball of ~500 particles in mid-air above a spherical obstacle.
-const SCENE: &str = r#"
-version = 1
-name = "soak ball"
-[simulation]
-particle_spacing = 0.02
-time_step = 4e-4
-[container]
-size = 1.0
-[[obstacle]]
-shape = "sphere"
-center = [0.0, -0.3, 0.0]
-radius = 0.05
-[[fluid]]
-shape = "sphere"
-center = [0.0, 0.2, 0.0]
-radius = 0.1
-"#;
+mod common;
+use common::SCENE;
 
 /// The scene file for the server process; set only in that process.
 const SERVE_ENV: &str = "DROPLET_SOAK_SERVE";
