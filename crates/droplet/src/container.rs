@@ -79,6 +79,13 @@ pub struct BoxFrame {
 }
 
 impl BoxFrame {
+    /// The same frame with walls `margin` (m) farther out: the clamp of boundary-particle
+    /// walls acts at the particles' layer, not at the box plane half a spacing inside it.
+    pub fn widened(mut self, margin: Real) -> Self {
+        self.half_size += margin;
+        self
+    }
+
     /// Calls `f(d, n, w)` for each wall closer than `range` to `x`, with the distance `d`
     /// (m, 0 on or beyond the wall), the wall's outward unit normal `n` and the wall's
     /// velocity `w` at `x` (world frame).

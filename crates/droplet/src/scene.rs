@@ -253,7 +253,7 @@ impl Default for OutputSection {
 #[serde(deny_unknown_fields, default)]
 pub struct BoundarySection {
     /// `planes` (default: the seed's reflecting walls) or `particles` (Akinci et al. 2012
-    /// boundary particles half a spacing outside each wall).
+    /// boundary particles in layers from half a spacing outside each wall).
     pub walls: crate::boundary::WallModel,
     /// Spacing of the boundary particles (m). Default: `simulation.particle_spacing`.
     pub spacing: Option<Real>,
@@ -750,8 +750,9 @@ impl Scene {
         let mut parts: Vec<(String, f64)> = Vec::new();
         if f.boundary.walls == crate::boundary::WallModel::Particles || !solids.is_empty() {
             if f.boundary.walls == crate::boundary::WallModel::Particles {
-                let n = (f.container.size / spacing) as f64 + 2.0;
-                parts.push(("boundary.walls".into(), 6.0 * n * n));
+                let layers = crate::boundary::wall_layers(self.support_radius(), spacing) as f64;
+                let n = (f.container.size / spacing) as f64 + 2.0 * layers + 2.0;
+                parts.push(("boundary.walls".into(), 6.0 * n * n * layers));
             }
             for (k, s) in solids.iter().enumerate() {
                 parts.push((format!("obstacle[{k}]"), s.sample_count_bound(spacing)));

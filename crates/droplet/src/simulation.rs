@@ -525,13 +525,22 @@ impl Simulation {
         c.map(|v| v / n)
     }
 
-    /// Number of particles outside the container (should always be 0).
+    /// Number of particles outside the container's walls (the box planes, or the first layer
+    /// of wall particles with particle walls); 0 unless something broke.
     pub fn particles_outside(&self) -> usize {
+        let mut walls = self.container;
+        walls.half_size += self.wall_offset();
         self.particles
             .x
             .iter()
-            .filter(|&&x| !self.container.contains(x))
+            .filter(|&&x| !walls.contains(x))
             .count()
+    }
+
+    /// Where the walls are, outside the box planes (m): the first layer of wall particles
+    /// with boundary-particle walls, else the planes themselves (0).
+    fn wall_offset(&self) -> Real {
+        self.boundary.as_ref().map_or(0.0, |b| b.wall_offset())
     }
 
     /// Average number of neighbours per particle (including itself) in the last density
@@ -930,7 +939,7 @@ impl Simulation {
     ) -> Result<StepReport, BlowUp> {
         let dt = self.params.time_step;
         self.container.advance(dt);
-        let frame: BoxFrame = self.container.frame();
+        let frame: BoxFrame = self.container.frame().widened(self.wall_offset());
         let rho_0 = self.params.rest_density;
         let container = self.container;
         let boundary = self.boundary.as_deref().filter(|b| !b.solids().is_empty());

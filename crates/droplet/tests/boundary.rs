@@ -47,6 +47,8 @@ max = [0.2, 0.2, 0.12]
 struct PourResult {
     /// Safety-net corrections summed over all steps (particles that got into a solid).
     corrections: usize,
+    /// Box clamps summed over all steps (particles that went through the wall particles).
+    wall_clamps: usize,
     /// Particles inside a solid after any step.
     inside: usize,
     /// Most fluid particles that were near (within a support radius of) an obstacle.
@@ -61,6 +63,7 @@ fn pour(solver: &str, angular_velocity: f32, duration: f64) -> PourResult {
     let h = sim.params.support_radius;
     let mut r = PourResult {
         corrections: 0,
+        wall_clamps: 0,
         inside: 0,
         near: 0,
         outside_box: 0,
@@ -69,6 +72,7 @@ fn pour(solver: &str, angular_velocity: f32, duration: f64) -> PourResult {
     while sim.time() < duration {
         let report = sim.step().unwrap();
         r.corrections += report.boundary_corrections;
+        r.wall_clamps += report.wall_clamps;
         let b = sim.boundary().unwrap();
         let c = sim.container;
         let mut near = 0;
@@ -92,8 +96,8 @@ fn check(solver: &str, angular_velocity: f32, duration: f64) {
     let r = pour(solver, angular_velocity, duration);
     eprintln!(
         "{solver}, omega {angular_velocity}: {} particles, {} near the obstacles at most, \
-         {} safety-net corrections, {} inside, {} outside the box",
-        r.particles, r.near, r.corrections, r.inside, r.outside_box
+         {} safety-net corrections, {} wall clamps, {} inside, {} outside the box",
+        r.particles, r.near, r.corrections, r.wall_clamps, r.inside, r.outside_box
     );
     // The water reached the obstacles: a good part of it was within a support radius.
     assert!(
@@ -134,10 +138,12 @@ fn the_shipped_scene_with_a_mesh_ramp_holds() {
     let b = sim.boundary().unwrap();
     assert_eq!(b.solids().len(), 3);
     assert!(matches!(b.solids()[1], droplet::boundary::Solid::Mesh(_)));
-    let mut corrections = 0;
+    let (mut corrections, mut wall_clamps) = (0, 0);
     let mut on_ramp = 0;
     while sim.time() < 1.0 {
-        corrections += sim.step().unwrap().boundary_corrections;
+        let report = sim.step().unwrap();
+        corrections += report.boundary_corrections;
+        wall_clamps += report.wall_clamps;
         let b = sim.boundary().unwrap();
         let ramp = &b.solids()[1];
         let near = sim
@@ -155,7 +161,8 @@ fn the_shipped_scene_with_a_mesh_ramp_holds() {
         );
     }
     eprintln!(
-        "mesh ramp: {on_ramp} particles near it at most, {corrections} safety-net corrections"
+        "mesh ramp: {on_ramp} particles near it at most, {corrections} safety-net corrections, \
+         {wall_clamps} wall clamps"
     );
     assert!(on_ramp > 50, "the water never reached the ramp");
     assert_eq!(corrections, 0);
@@ -191,14 +198,25 @@ max = [0.2, 0.1, 0.2]
         .build()
         .unwrap();
     let y0 = sim.center_of_mass()[1];
-    let mut worst = 0.0f32;
+    let (mut worst, mut wall_clamps) = (0.0f32, 0);
     while sim.time() < 1.5 {
         let r = sim.step().unwrap();
         if sim.time() > 0.5 {
             worst = worst.max(r.average_density_error);
         }
+        wall_clamps += r.wall_clamps;
         assert_eq!(sim.particles_outside(), 0);
     }
+    // The wall particles hold the column: the box clamp behind them (at the first layer of
+    // wall particles) almost never acts. With one layer of wall particles the bottom layer
+    // sank into its hollows and the clamp, then at the box plane, caught ~400 of these
+    // 3,072 particles every step (a fraction 0.13); now about one in the whole run (DFSPH
+    // keeps this column agitated, ~0.1 m/s, issue #13).
+    let fraction = wall_clamps as f64 / (sim.len() as f64 * sim.step_count() as f64);
+    assert!(
+        fraction < 1e-5,
+        "{wall_clamps} wall clamps ({fraction:.2e} of particle-steps)"
+    );
     let rms = (sim
         .velocities()
         .iter()

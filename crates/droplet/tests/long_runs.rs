@@ -1,15 +1,17 @@
 //! Long runs that lose nothing: water in a box with boundary-particle walls and a sphere
 //! obstacle, spinning at 2.5 rad/s about a tilted axis, with each pressure solver. Over
 //! the run: the particle count and ids stay the same, every position and velocity stays
-//! finite, and the obstacle's safety net never acts (`boundary_corrections`, particles
-//! pushed back out of the sphere, stays 0): the boundary particles alone keep the water
-//! out of the solid.
+//! finite, the obstacle's safety net never acts (`boundary_corrections`, particles pushed
+//! back out of the sphere, stays 0), and the box's safety net, the clamp at the first
+//! layer of wall particles (`wall_clamps`), acts on fewer than `MAX_CLAMPED` of the
+//! particle-steps.
 //!
-//! The box's own safety net (`wall_clamps`, particles the box clamp put back) is measured
-//! and printed, not required to be 0: the boundary-particle walls do not yet hold the
-//! water on their own. At rest the bottom layer settles half a spacing past the wall
-//! plane (WCSPH: ~300 clamps per step of 1,496 particles, muller2003 ~16, DFSPH ~400;
-//! docs/reliability.md; the fix belongs with the calm particle walls of issue #13).
+//! Not 0: free-surface and film particles below rest density have no pressure, so a
+//! pressure boundary does not push them, and a few slide into the wall layer's hollows
+//! (2,000 steps: 63 clamps with muller2003, 2,581 with WCSPH, 1,338 with DFSPH, of about
+//! 3e6 particle-steps). With one layer of wall particles and the clamp at the box plane
+//! it was 46,877, 439,037 and 514,506 (a fraction of 0.02-0.17): the bottom layer rested
+//! in the hollows on the plane. docs/reliability.md has the figures and what was tried.
 //!
 //! The test command runs `SHORT_STEPS` steps per solver; `DROPLET_LONG_STEPS=100000` (or
 //! `scripts/test.sh --long`) runs the long form. A last test checks the blow-up
@@ -18,6 +20,9 @@
 
 use droplet::Scene;
 use std::time::Instant;
+
+/// The largest fraction of particle-steps the box clamp may act on.
+const MAX_CLAMPED: f64 = 2e-3;
 
 /// Steps per solver in the test command.
 const SHORT_STEPS: u64 = 2_000;
@@ -133,6 +138,11 @@ fn check(solver: &str) {
     assert_eq!(
         r.boundary_corrections, 0,
         "{solver}: particles got into the sphere"
+    );
+    let clamped = r.wall_clamps as f64 / (r.particles as f64 * r.steps as f64);
+    assert!(
+        clamped < MAX_CLAMPED,
+        "{solver}: the box clamp acted on {clamped:.2e} of the particle-steps"
     );
     assert!(
         r.max_speed < 10.0,

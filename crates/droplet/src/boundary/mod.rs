@@ -1,8 +1,9 @@
 //! Boundary particles: N. Akinci, M. Ihmsen, G. Akinci, B. Solenthaler and M. Teschner,
 //! "Versatile Rigid-Fluid Coupling for Incompressible SPH", ACM TOG 31(4), 2012.
 //!
-//! Solid surfaces (the box walls, optionally, and static obstacles) are sampled with one
-//! layer of particles. Each boundary particle `k` gets a volume $V_k$ and contributes to a
+//! Solid surfaces (the box walls, optionally, and static obstacles) are sampled with
+//! particles: obstacles with one layer, the box walls with [`wall_layers`] layers (as deep
+//! as the support radius). Each boundary particle `k` gets a volume $V_k$ and contributes to a
 //! fluid particle `i` as fluid at rest density would: $\Psi_k = \rho_0 V_k$ (eq. 5 of the
 //! paper). Volumes ([`Sampling`]):
 //!
@@ -20,7 +21,8 @@
 //!   fluid lattice next to them, corners included, sums to exactly rest density. With the
 //!   paper's volumes the first layer got 12 % over rest density and a corner (three
 //!   layers) 25 %, which with the seed's equation of state (k = 2000) gave 0.5 MPa and
-//!   blew the dam break's corner apart at 5 m/s. The wall planes stay as the safety net;
+//!   blew the dam break's corner apart at 5 m/s. The box clamp stays as the safety net, at
+//!   the first wall layer ([`BoundaryParticles::wall_offset`]);
 //!
 //! and then
 //!
@@ -64,8 +66,8 @@ pub enum WallModel {
     /// see `solver::dfsph`). Default.
     #[default]
     Planes,
-    /// One layer of boundary particles half a spacing outside each wall (the planes stay as
-    /// a safety net).
+    /// Layers of boundary particles from half a spacing outside each wall, as deep as the
+    /// support radius (a clamp at the first layer stays as a safety net).
     Particles,
 }
 
@@ -111,8 +113,16 @@ pub struct BoundaryParticles {
     /// Obstacles (box frame).
     solids: Vec<Solid>,
     wall_particles: usize,
+    /// Spacing of the wall particles (m; 0 without particle walls).
+    wall_spacing: Real,
     scratch_vec: Vec<Vec3A>,
     scratch_real: Vec<Real>,
+}
+
+/// Layers of wall particles for a support radius and a boundary spacing: enough that a
+/// fluid particle on a wall plane sees a full support of them, `ceil(h / s)`.
+pub fn wall_layers(support_radius: Real, spacing: Real) -> usize {
+    ((support_radius / spacing) * (1.0 - 1e-4)).ceil().max(1.0) as usize
 }
 
 impl BoundaryParticles {
@@ -131,9 +141,17 @@ impl BoundaryParticles {
         } = sampling;
         let mut local = Vec::new();
         if walls == WallModel::Particles {
-            // Half a spacing outside the wall planes: the layer continues the fluid
-            // lattice, whose nodes sit half a spacing inside (scene sampling).
-            local = sample_cube_walls(container.half_size + 0.5 * spacing, spacing);
+            // Layers at half a spacing, one and a half, ... outside the wall planes, as deep
+            // as the support radius: they continue the fluid lattice, whose nodes sit half a
+            // spacing inside (scene sampling). One layer let the fluid sink into it: a
+            // particle in a hollow between four wall particles has the density of the bulk
+            // there, so nothing pushed it back, and in a resting tank the whole bottom layer
+            // sat on the wall plane (0.50 spacings from the layer; 0.12 with the box clamp
+            // moved to the layer), clamped by the box every step.
+            for layer in 0..wall_layers(support_radius, spacing) {
+                let half = container.half_size + (layer as Real + 0.5) * spacing;
+                local.extend(sample_cube_walls(half, spacing));
+            }
         }
         let wall_particles = local.len();
         for s in &solids {
@@ -143,6 +161,7 @@ impl BoundaryParticles {
             local,
             solids,
             wall_particles,
+            wall_spacing: if wall_particles > 0 { spacing } else { 0.0 },
             support_radius,
             ..Default::default()
         };
@@ -218,6 +237,13 @@ impl BoundaryParticles {
     /// How many of them sample the box walls.
     pub fn wall_particles(&self) -> usize {
         self.wall_particles
+    }
+
+    /// How far outside the box planes the first layer of wall particles lies (m): half
+    /// their spacing, 0 without particle walls. The wall is there; a fluid particle
+    /// beyond it has gone through the wall.
+    pub fn wall_offset(&self) -> Real {
+        0.5 * self.wall_spacing
     }
 
     /// World positions (m), slot order of the boundary grid.
@@ -427,7 +453,7 @@ mod tests {
     }
 
     #[test]
-    fn the_layer_follows_the_turning_box() {
+    fn the_wall_layers_follow_the_turning_box() {
         let s = 0.05;
         let mut container = CubeBox::new(Vec3A::new(0.1, 0.0, 0.0), 1.0);
         let mut b = BoundaryParticles::new(
@@ -439,15 +465,21 @@ mod tests {
         container.orientation = Quat::from_rotation_z(0.3);
         container.angular_velocity = Vec3A::new(0.0, 0.0, 2.0);
         b.update(&container);
+        // h = 2 s: two layers, at 0.5 s and 1.5 s outside the planes.
+        assert_eq!(wall_layers(2.0 * s, s), 2);
+        let mut per_layer = [0usize; 2];
         for (x, v) in b.positions().iter().zip(b.velocities()) {
             let y = container.orientation.inverse() * (*x - container.center);
-            assert!(
-                (y.abs().max_element() - (0.5 + 0.5 * s)).abs() < 1e-5,
-                "{y}"
-            );
+            let layer = (0..2)
+                .find(|&k| (y.abs().max_element() - (0.5 + (k as f32 + 0.5) * s)).abs() < 1e-5)
+                .unwrap_or_else(|| panic!("{y} is on no wall layer"));
+            per_layer[layer] += 1;
             let expected = container.angular_velocity.cross(*x - container.center);
             assert!((*v - expected).length() < 1e-5);
         }
+        // Each layer is a whole cube shell: (n + 1)^3 - (n - 1)^3 points for n intervals.
+        let shell = |n: usize| (n + 1).pow(3) - (n - 1).pow(3);
+        assert_eq!(per_layer, [shell(21), shell(23)]);
     }
 
     #[test]
