@@ -1385,6 +1385,134 @@ mod tests {
         );
     }
 
+    /// The neighbour sums of one particle computed term by term from `kernel.rs`, in f64:
+    /// `[f_p (3), sum V (v_j - v_i) lap W (3), n (3), lap C]` as `lane_sums` defines them,
+    /// and the sums of the terms' magnitudes (the scale of each sum's rounding).
+    fn scalar_sums(
+        ctx: &ForceContext,
+        nb: &Neighbourhood,
+        tait: bool,
+        poly6_visc: bool,
+    ) -> ([f64; 10], [f64; 10]) {
+        let (mut out, mut magnitude) = ([0.0f64; 10], [0.0f64; 10]);
+        let m = ctx.params.particle_mass;
+        for &j in nb.neighbours {
+            let j = j as usize;
+            let x_ij = nb.x_i - nb.x[j];
+            let r2 = x_ij.length_squared();
+            let r = r2.sqrt();
+            let vol = nb.volume[j];
+            if r == 0.0 {
+                // The particle itself: no pressure, viscosity or colour gradient, but its
+                // own colour Laplacian (Müller 2003 sums over all j, itself included).
+                let lap_c = vol * ctx.poly6.laplacian_r2(0.0);
+                out[9] += lap_c as f64;
+                magnitude[9] += lap_c.abs() as f64;
+                continue;
+            }
+            let f_p = if tait {
+                let (rho_i, rho_j) = (nb.rho_i, nb.density[j]);
+                -ctx.poly6.gradient(x_ij, r2)
+                    * (m * rho_i * (nb.p_i / (rho_i * rho_i) + nb.pressure[j] / (rho_j * rho_j)))
+            } else {
+                -0.5 * (nb.p_i + nb.pressure[j]) * vol * ctx.spiky.gradient(x_ij, r)
+            };
+            let lap_v = if poly6_visc {
+                ctx.poly6.laplacian_r2(r2)
+            } else {
+                ctx.viscosity_kernel.laplacian(r)
+            };
+            let f_v = vol * lap_v * (nb.v[j] - nb.v_i);
+            let n = vol * ctx.poly6.gradient(x_ij, r2);
+            let lap_c = vol * ctx.poly6.laplacian_r2(r2);
+            let terms = [
+                f_p.x, f_p.y, f_p.z, f_v.x, f_v.y, f_v.z, n.x, n.y, n.z, lap_c,
+            ];
+            for k in 0..10 {
+                out[k] += terms[k] as f64;
+                magnitude[k] += terms[k].abs() as f64;
+            }
+        }
+        (out, magnitude)
+    }
+
+    /// Every SIMD variant of the force pass (surface tension on/off, poly6 or Müller
+    /// viscosity Laplacian, seed or Tait pressure) against [`scalar_sums`] on random
+    /// neighbourhoods of 1 to 70 neighbours (whole and partial lane chunks, some beyond
+    /// the support radius, the particle itself included). Tolerance: 1e-4 of the sum of
+    /// the terms' magnitudes per component (f32 sums in another order).
+    #[test]
+    fn every_simd_force_variant_matches_the_scalar_kernels() {
+        let h = 0.04;
+        let mut next = crate::test_support::lcg(17);
+        for case in 0..300 {
+            let n = 1 + case % 70;
+            let x: Vec<Vec3A> = (0..n)
+                .map(|_| (Vec3A::new(next(), next(), next()) * 2.0 - 1.0) * (1.1 * h))
+                .collect();
+            let v: Vec<Vec3A> = (0..n)
+                .map(|_| Vec3A::new(next(), next(), next()) * 2.0 - 1.0)
+                .collect();
+            let pressure: Vec<Real> = (0..n).map(|_| 2000.0 * next() - 500.0).collect();
+            let density: Vec<Real> = (0..n).map(|_| 900.0 + 200.0 * next()).collect();
+            let volume: Vec<Real> = density.iter().map(|rho| 0.008 / rho).collect();
+            let neighbours: Vec<u32> = (0..n as u32).collect();
+            let i = 0;
+            let nb = Neighbourhood {
+                x_i: x[i],
+                v_i: v[i],
+                p_i: pressure[i],
+                neighbours: &neighbours,
+                x: &x,
+                v: &v,
+                pressure: &pressure,
+                volume: &volume,
+                rho_i: density[i],
+                density: &density,
+            };
+            let ctx = ForceContext {
+                poly6: Poly6::new(h),
+                spiky: Spiky::new(h),
+                viscosity_kernel: Viscosity::new(h),
+                params: Params {
+                    support_radius: h,
+                    particle_mass: 0.008,
+                    ..Params::default()
+                },
+                gravity: Vec3A::ZERO,
+            };
+            for variant in 0..8 {
+                let (tension, poly6_visc, tait) =
+                    (variant & 1 == 1, variant & 2 == 2, variant & 4 == 4);
+                let simd = match variant {
+                    0 => ctx.lane_sums::<false, false, false>(&nb),
+                    1 => ctx.lane_sums::<true, false, false>(&nb),
+                    2 => ctx.lane_sums::<false, true, false>(&nb),
+                    3 => ctx.lane_sums::<true, true, false>(&nb),
+                    4 => ctx.lane_sums::<false, false, true>(&nb),
+                    5 => ctx.lane_sums::<true, false, true>(&nb),
+                    6 => ctx.lane_sums::<false, true, true>(&nb),
+                    _ => ctx.lane_sums::<true, true, true>(&nb),
+                };
+                let (reference, magnitude) = scalar_sums(&ctx, &nb, tait, poly6_visc);
+                let components = if tension { 10 } else { 6 };
+                for k in 0..components {
+                    let err = (simd[k] as f64 - reference[k]).abs();
+                    assert!(
+                        err <= 1e-4 * magnitude[k] + 1e-30,
+                        "case {case} ({n} neighbours), variant tension={tension} \
+                         poly6_viscosity={poly6_visc} tait={tait}, sum {k}: SIMD {} vs scalar {}",
+                        simd[k],
+                        reference[k]
+                    );
+                }
+                if !tension {
+                    assert_eq!(&simd[6..], &[0.0; 4], "no colour sums without tension");
+                }
+            }
+        }
+    }
+
     #[test]
     fn the_cfl_bound_uses_sound_speed_plus_flow_speed() {
         let p = Params {
