@@ -300,3 +300,150 @@ pub fn density_solve(
         report.iterations += 1;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Scene, lattice_mass};
+
+    /// An 8 x 8 x 8 lattice block, 5 % heavier than the lattice mass (so 5 % compressed),
+    /// alone in the middle of a 2 m box (no wall within reach), no gravity, DFSPH.
+    fn compressed_block() -> crate::Simulation {
+        let m = 1.05 * lattice_mass(1000.0, 0.02, 0.04);
+        let text = format!(
+            "version = 1\n[simulation]\nparticle_spacing = 0.02\nparticle_mass = {m}\n\
+             time_step = 0.002\n[solver]\npressure = \"dfsph\"\nadaptive_time_step = false\n\
+             [gravity]\nmode = \"off\"\n[container]\nsize = 2.0\n[[fluid]]\nshape = \"box\"\n\
+             min = [-0.08, -0.08, -0.08]\nmax = [0.08, 0.08, 0.08]\n"
+        );
+        let mut sim = Scene::from_toml_str(&text, "block")
+            .unwrap()
+            .build()
+            .unwrap();
+        sim.sort_particles();
+        sim.compute_densities();
+        sim
+    }
+
+    fn input(sim: &crate::Simulation) -> DfsphInput<'_> {
+        DfsphInput {
+            x: sim.positions(),
+            density: sim.densities(),
+            neighbours: sim.neighbour_lists(),
+            mass: sim.params.particle_mass,
+            rest_density: sim.params.rest_density,
+            poly6: Poly6::new(sim.params.support_radius),
+            walls: sim.container.frame(),
+            wall_half_spaces: true,
+            boundary: None,
+        }
+    }
+
+    /// Brute force over all pairs: $\sum_j m \nabla W_{ij}$ and $\sum_j |m \nabla W_{ij}|^2$.
+    fn brute_gradients(input: &DfsphInput, i: usize) -> (Vec3A, Real) {
+        let (mut sum, mut sq) = (Vec3A::ZERO, 0.0);
+        for j in 0..input.x.len() {
+            let x_ij = input.x[i] - input.x[j];
+            let g = input.poly6.gradient(x_ij, x_ij.length_squared()) * input.mass;
+            sum += g;
+            sq += g.length_squared();
+        }
+        (sum, sq)
+    }
+
+    #[test]
+    fn alpha_matches_a_brute_force_sum_over_all_pairs() {
+        let sim = compressed_block();
+        let input = input(&sim);
+        let mut scratch = DfsphScratch::default();
+        compute_alpha(&input, &mut scratch);
+        for i in 0..input.x.len() {
+            let (sum, sq) = brute_gradients(&input, i);
+            let expected = input.density[i] / (sum.length_squared() + sq);
+            let got = scratch.alpha[i];
+            assert!(
+                (got - expected).abs() <= 1e-4 * expected,
+                "particle {i}: alpha {got} vs {expected}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_density_rate_is_the_derivative_of_the_summed_density() {
+        // A velocity field v = A x (a linear flow): D rho_i / Dt by the solver's sum against
+        // a finite difference of the brute-force density summation along the flow.
+        let sim = compressed_block();
+        let input = input(&sim);
+        let a = glam::Mat3A::from_cols_array(&[0.3, -0.1, 0.2, 0.05, -0.4, 0.1, 0.0, 0.2, 0.25]);
+        let v: Vec<Vec3A> = input.x.iter().map(|&x| a * x).collect();
+        let poly6 = input.poly6;
+        let density_at = |dt: Real, i: usize| -> f64 {
+            let xi = input.x[i] + dt * v[i];
+            (0..input.x.len())
+                .map(|j| {
+                    let r2 = (xi - (input.x[j] + dt * v[j])).length_squared();
+                    (input.mass * poly6.value_r2(r2)) as f64
+                })
+                .sum()
+        };
+        // Central differences over 5 ms (displacements of ~0.1 mm, well above the f32
+        // rounding of the positions); the tolerance is 0.1 % of rho_0 |A|, the rate's scale.
+        let dt = 5e-3;
+        let scale = (input.rest_density
+            * a.to_cols_array().iter().map(|c| c * c).sum::<Real>().sqrt())
+            as f64;
+        for i in (0..input.x.len()).step_by(37) {
+            let rate = density_rate(&input, &v, i) as f64;
+            let fd = (density_at(dt, i) - density_at(-dt, i)) / (2.0 * dt as f64);
+            assert!(
+                (rate - fd).abs() <= 1e-3 * scale,
+                "particle {i}: solver rate {rate} vs finite difference {fd}"
+            );
+        }
+    }
+
+    #[test]
+    fn one_density_solve_reaches_the_tolerance_and_conserves_momentum() {
+        let sim = compressed_block();
+        let input = input(&sim);
+        let n = input.x.len();
+        let mut scratch = DfsphScratch::default();
+        compute_alpha(&input, &mut scratch);
+        scratch.v_star = vec![Vec3A::ZERO; n];
+        let params = IterativeParams::default();
+        let dt = sim.params.time_step;
+        let before = deterministic_mean(n, |i| {
+            ((input.density[i] - input.rest_density).max(0.0) / input.rest_density) as f64
+        });
+        let report = density_solve(&input, &params, dt, &mut scratch);
+        assert!(report.converged, "{report:?}");
+        // The predicted densities, by brute force, meet the tolerance on average.
+        let predicted = |i: usize| -> f64 {
+            let xi = input.x[i] + dt * scratch.v_star[i];
+            let rho: f64 = (0..n)
+                .map(|j| {
+                    let r2 = (xi - (input.x[j] + dt * scratch.v_star[j])).length_squared();
+                    (input.mass * input.poly6.value_r2(r2)) as f64
+                })
+                .sum();
+            (rho - input.rest_density as f64).max(0.0) / input.rest_density as f64
+        };
+        let after = (0..n).map(predicted).sum::<f64>() / n as f64;
+        eprintln!(
+            "compressed block: average compression {before:.4} -> predicted {after:.5} in {} \
+             iterations (solver's estimate {:.5})",
+            report.iterations, report.error
+        );
+        assert!(before > 0.01, "the block is not compressed: {before}");
+        // The solve's linear prediction and the summed density agree to second order.
+        assert!(after <= 2.0 * params.density_tolerance as f64, "{after}");
+        // Pairwise, antisymmetric pushes: the total momentum stays zero.
+        let total: Vec3A = scratch.v_star.iter().copied().sum();
+        let scale: f32 = scratch.v_star.iter().map(|v| v.length()).sum();
+        assert!(scale > 0.0);
+        assert!(
+            total.length() <= 1e-5 * scale,
+            "momentum {total} of {scale}"
+        );
+    }
+}
