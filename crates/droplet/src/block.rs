@@ -140,11 +140,6 @@ impl CellBlock {
         }
     }
 
-    /// Forgets the loaded bin (call when positions change).
-    pub fn invalidate(&mut self) {
-        self.bin = u32::MAX;
-    }
-
     /// For a particle at `x_i`: returns $\sum_k (h^2 - r_k^2)_+^3$ over the block (the poly6
     /// sum without its constant) and appends the slots of the candidates with
     /// $r_k < h$ (itself included) to `out`, in block order. One branch-free SIMD pass

@@ -98,15 +98,6 @@ impl Poly6 {
         let h = self.h2.sqrt();
         315.0 / (256.0 * self.h2.powi(4) * h) * q * q * q * q
     }
-
-    /// Gradient factor and Laplacian together, sharing `h^2 - r^2`:
-    /// returns `(g, lap)` with $\nabla W = g\,x$.
-    #[inline(always)]
-    pub fn gradient_factor_and_laplacian(&self, r2: Real) -> (Real, Real) {
-        let d = (self.h2 - r2).max(0.0);
-        let gd = self.grad_norm * d;
-        (gd * d, gd * (3.0 * self.h2 - 7.0 * r2))
-    }
 }
 
 /// The spiky kernel, eq. (21): $W(r) = \frac{15}{\pi h^6} (h - r)^3$, used for pressure
