@@ -196,9 +196,35 @@ impl Viscosity {
     }
 }
 
+/// Particle mass such that an infinite cubic lattice of `spacing` has exactly the rest
+/// density under poly6 summation: $m = \rho_0 / \sum_{lattice} W(x_k)$. With ~33
+/// neighbours the plain $\rho_0 s^3$ would leave the initial state a few percent off
+/// rest density and start every scene with a pressure shock.
+pub fn lattice_mass(rest_density: Real, spacing: Real, support_radius: Real) -> Real {
+    let w = Poly6::new(support_radius);
+    let n = (support_radius / spacing).ceil() as i32 + 1;
+    let mut sum = 0.0f64;
+    for i in -n..=n {
+        for j in -n..=n {
+            for k in -n..=n {
+                let r2 = ((i * i + j * j + k * k) as Real) * spacing * spacing;
+                sum += w.value_r2(r2) as f64;
+            }
+        }
+    }
+    (rest_density as f64 / sum) as Real
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lattice_mass_gives_rest_density_inside_a_lattice() {
+        let m = lattice_mass(1000.0, 0.02, 0.04);
+        let plain = 1000.0 * 0.02f32.powi(3);
+        assert!((m / plain - 1.0).abs() < 0.2, "mass {m} vs rho s^3 {plain}");
+    }
 
     const H: Real = 0.1;
 

@@ -21,6 +21,7 @@ pub mod container;
 pub mod grid;
 pub mod io;
 pub mod kernel;
+pub mod neighbours;
 pub mod scene;
 pub mod simulation;
 pub mod solver;

@@ -89,7 +89,7 @@ pub struct MaterialSection {
     /// Surface tension coefficient (N/m). Default 0.
     pub surface_tension: Real,
     /// Colour-field normal length above which surface tension acts (1/m).
-    /// Default `default_surface_threshold(support_radius)`.
+    /// Default `simulation::default_surface_threshold(support_radius)`.
     pub surface_threshold: Option<Real>,
     /// Clamp negative pressures to zero. Default true (see docs/method.md).
     pub clamp_negative_pressure: bool,
@@ -958,7 +958,7 @@ impl Scene {
             particle_mass: f
                 .simulation
                 .particle_mass
-                .unwrap_or_else(|| lattice_mass(rho_0, spacing, h)),
+                .unwrap_or_else(|| crate::kernel::lattice_mass(rho_0, spacing, h)),
             rest_density: rho_0,
             stiffness: f.material.stiffness,
             viscosity: f.material.viscosity,
@@ -967,7 +967,7 @@ impl Scene {
             surface_threshold: f
                 .material
                 .surface_threshold
-                .unwrap_or(default_surface_threshold(h)),
+                .unwrap_or(crate::simulation::default_surface_threshold(h)),
             clamp_negative_pressure: f.material.clamp_negative_pressure,
             pressure_solver: f.solver.pressure,
             sound_speed: f.solver.sound_speed.unwrap_or(f.material.stiffness.sqrt()),
@@ -1051,31 +1051,6 @@ impl Scene {
         let f = &self.file;
         ((1.0 / (f.output.frames_per_second * f.simulation.time_step)).round() as u64).max(1)
     }
-}
-
-/// Default colour-field threshold: 5 / support_radius... expressed as a fraction of the
-/// normal length at a flat free surface, which is about 1.6 / h for poly6 at 2 x spacing.
-pub fn default_surface_threshold(support_radius: Real) -> Real {
-    0.3 * 1.0 / support_radius
-}
-
-/// Particle mass such that an infinite cubic lattice of `spacing` has exactly the rest
-/// density under poly6 summation: $m = \rho_0 / \sum_{lattice} W(x_k)$. With ~33
-/// neighbours the plain $\rho_0 s^3$ would leave the initial state a few percent off
-/// rest density and start every scene with a pressure shock.
-pub fn lattice_mass(rest_density: Real, spacing: Real, support_radius: Real) -> Real {
-    let w = crate::kernel::Poly6::new(support_radius);
-    let n = (support_radius / spacing).ceil() as i32 + 1;
-    let mut sum = 0.0f64;
-    for i in -n..=n {
-        for j in -n..=n {
-            for k in -n..=n {
-                let r2 = ((i * i + j * j + k * k) as Real) * spacing * spacing;
-                sum += w.value_r2(r2) as f64;
-            }
-        }
-    }
-    (rest_density as f64 / sum) as Real
 }
 
 /// Extra advice for common serde messages.
@@ -1307,12 +1282,5 @@ mod tests {
         assert_eq!(e.key, "fluid", "{e}");
         let e = err("[material]\nviscosity = 1.0\n[[fluid]]\nshape = \"box\"\n");
         assert_eq!(e.key, "version", "{e}");
-    }
-
-    #[test]
-    fn lattice_mass_gives_rest_density_inside_a_lattice() {
-        let m = lattice_mass(1000.0, 0.02, 0.04);
-        let plain = 1000.0 * 0.02f32.powi(3);
-        assert!((m / plain - 1.0).abs() < 0.2, "mass {m} vs rho s^3 {plain}");
     }
 }

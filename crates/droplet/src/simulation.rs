@@ -31,8 +31,8 @@ use glam::Vec3A;
 use rayon::prelude::*;
 use std::time::Instant;
 
-/// Minimum number of particles per rayon task.
-const CHUNK: usize = 512;
+pub use crate::neighbours::NeighbourLists;
+use crate::neighbours::{CHUNK, ChunkNeighbours};
 
 /// Laplacian used for the viscosity term.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -80,7 +80,7 @@ pub struct Params {
     /// Surface tension coefficient `sigma` (N/m). Default 0 (off).
     pub surface_tension: Real,
     /// Colour-field normal length `|n|` (1/m) above which the surface force is applied.
-    /// Default [`crate::scene::default_surface_threshold`].
+    /// Default [`default_surface_threshold`].
     pub surface_threshold: Real,
     /// Clamp negative pressures to zero (default true). Müller 2003 keeps the sign; with
     /// a free surface, the density deficit of surface particles then turns into a strong
@@ -116,7 +116,7 @@ impl Default for Params {
             viscosity: 0.5,
             viscosity_kernel: ViscosityKernel::Muller2003,
             surface_tension: 0.0,
-            surface_threshold: crate::scene::default_surface_threshold(support_radius),
+            surface_threshold: default_surface_threshold(support_radius),
             clamp_negative_pressure: true,
             pressure_solver: PressureSolver::Muller2003,
             sound_speed: 20.0,
@@ -244,56 +244,6 @@ struct Particles {
     /// Neighbour lists recorded by the density pass, one per chunk of `CHUNK` slots.
     neighbours: Vec<ChunkNeighbours>,
     scratch_u32: Vec<u32>,
-}
-
-/// Neighbour lists of the particles of one chunk: the neighbours of the chunk's `k`-th
-/// particle are `slots[starts[k]..starts[k + 1]]` (slot indices, itself included).
-#[derive(Clone, Debug, Default)]
-struct ChunkNeighbours {
-    starts: Vec<u32>,
-    slots: Vec<u32>,
-    /// Boundary particles within the support radius, the same way (empty without
-    /// boundary particles).
-    boundary_starts: Vec<u32>,
-    boundary_slots: Vec<u32>,
-}
-
-/// The neighbour lists of the last density pass, by slot (each list includes the
-/// particle itself, in slot order).
-#[derive(Clone, Copy)]
-pub struct NeighbourLists<'a> {
-    chunks: &'a [ChunkNeighbours],
-}
-
-impl<'a> NeighbourLists<'a> {
-    /// Slots of the neighbours of `slot` (within the support radius, itself included).
-    #[inline]
-    pub fn of(&self, slot: usize) -> &'a [u32] {
-        let c = &self.chunks[slot / CHUNK];
-        let k = slot % CHUNK;
-        &c.slots[c.starts[k] as usize..c.starts[k + 1] as usize]
-    }
-
-    /// Boundary-particle slots within the support radius of fluid slot `slot` (empty
-    /// without boundary particles).
-    #[inline]
-    pub fn boundary_of(&self, slot: usize) -> &'a [u32] {
-        let c = &self.chunks[slot / CHUNK];
-        if c.boundary_starts.is_empty() {
-            return &[];
-        }
-        let k = slot % CHUNK;
-        &c.boundary_slots[c.boundary_starts[k] as usize..c.boundary_starts[k + 1] as usize]
-    }
-
-    /// Slots of the neighbours of `slot` without `slot` itself.
-    #[inline]
-    pub fn others(self, slot: usize) -> impl Iterator<Item = usize> + 'a {
-        self.of(slot)
-            .iter()
-            .map(|&j| j as usize)
-            .filter(move |&j| j != slot)
-    }
 }
 
 /// A snapshot of the particles, in id order, ready for writers and viewers.
@@ -461,9 +411,7 @@ impl Simulation {
 
     /// Neighbour lists of the last density pass.
     pub fn neighbour_lists(&self) -> NeighbourLists<'_> {
-        NeighbourLists {
-            chunks: &self.particles.neighbours,
-        }
+        NeighbourLists::new(&self.particles.neighbours)
     }
 
     /// Stable ids in slot order.
@@ -663,9 +611,7 @@ impl Simulation {
         DfsphInput {
             x: &self.particles.x,
             density: &self.particles.density,
-            neighbours: NeighbourLists {
-                chunks: &self.particles.neighbours,
-            },
+            neighbours: NeighbourLists::new(&self.particles.neighbours),
             mass: self.params.particle_mass,
             rest_density: self.params.rest_density,
             poly6: Poly6::new(self.params.support_radius),
@@ -914,9 +860,7 @@ impl Simulation {
             positions: &p.x,
             densities: &p.density,
             volumes: &p.volume,
-            neighbours: NeighbourLists {
-                chunks: &p.neighbours,
-            },
+            neighbours: NeighbourLists::new(&p.neighbours),
             support_radius: self.params.support_radius,
             particle_mass: self.params.particle_mass,
             surface_tension: self.params.surface_tension,
@@ -1058,6 +1002,12 @@ impl Simulation {
         }
         Ok(())
     }
+}
+
+/// Default colour-field threshold: 5 / support_radius... expressed as a fraction of the
+/// normal length at a flat free surface, which is about 1.6 / h for poly6 at 2 x spacing.
+pub fn default_surface_threshold(support_radius: Real) -> Real {
+    0.3 * 1.0 / support_radius
 }
 
 /// The equation of state of Müller 2003, eq. (12): $p = k(\rho - \rho_0)$.

@@ -91,7 +91,7 @@ impl Sampling {
             spacing,
             support_radius,
             fluid_spacing: spacing,
-            fluid_volume: crate::scene::lattice_mass(1.0, spacing, support_radius),
+            fluid_volume: crate::kernel::lattice_mass(1.0, spacing, support_radius),
         }
     }
 }
@@ -337,7 +337,7 @@ mod tests {
     fn lattice_density_near_corner(s: Real, node: [i32; 3]) -> Real {
         let h = 2.0 * s;
         let rho_0 = 1000.0;
-        let mass = crate::scene::lattice_mass(rho_0, s, h);
+        let mass = crate::kernel::lattice_mass(rho_0, s, h);
         let container = CubeBox::new(Vec3A::ZERO, 1.0);
         let b = BoundaryParticles::new(
             &container,
@@ -395,7 +395,7 @@ mod tests {
             Sampling::lattice(s, h),
         );
         let poly6 = Poly6::new(h);
-        let mass = crate::scene::lattice_mass(1000.0, s, h);
+        let mass = crate::kernel::lattice_mass(1000.0, s, h);
         let x_i = Vec3A::new(0.0, top + s, 0.0);
         let mut rho = 0.0;
         for k in -3..=3 {

@@ -34,7 +34,7 @@ use super::{IterativeParams, SolveReport};
 use crate::Real;
 use crate::container::BoxFrame;
 use crate::kernel::Poly6;
-use crate::simulation::NeighbourLists;
+use crate::neighbours::NeighbourLists;
 use glam::Vec3A;
 use rayon::prelude::*;
 
@@ -304,7 +304,8 @@ pub fn density_solve(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::{Scene, lattice_mass};
+    use crate::kernel::lattice_mass;
+    use crate::scene::Scene;
 
     /// An 8 x 8 x 8 lattice block, 5 % heavier than the lattice mass (so 5 % compressed),
     /// alone in the middle of a 2 m box (no wall within reach), no gravity, DFSPH.

@@ -12,7 +12,8 @@
 
 use super::classifier::{FEATURES, features};
 use crate::Real;
-use crate::simulation::{NeighbourLists, Simulation};
+use crate::neighbours::NeighbourLists;
+use crate::simulation::Simulation;
 use glam::Vec3A;
 use rayon::prelude::*;
 

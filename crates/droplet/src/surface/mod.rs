@@ -36,7 +36,7 @@ pub struct SurfaceInput<'a> {
     /// `m / rho` per particle (m^3).
     pub volumes: &'a [Real],
     /// Neighbour lists of the last density pass.
-    pub neighbours: crate::simulation::NeighbourLists<'a>,
+    pub neighbours: crate::neighbours::NeighbourLists<'a>,
     /// Kernel support radius (m).
     pub support_radius: Real,
     /// Particle mass (kg).
@@ -51,7 +51,7 @@ pub struct SurfaceInput<'a> {
 /// in list order: what the coverage tests of the ground truth and of the Monte Carlo
 /// method sample against.
 pub fn neighbour_offsets<'a>(
-    lists: crate::simulation::NeighbourLists<'a>,
+    lists: crate::neighbours::NeighbourLists<'a>,
     positions: &'a [Vec3A],
     i: usize,
     reach: Real,
