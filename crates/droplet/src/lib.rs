@@ -18,6 +18,7 @@ pub mod analysis;
 pub mod block;
 pub mod boundary;
 pub mod container;
+pub mod datasets;
 pub mod grid;
 pub mod io;
 pub mod kernel;

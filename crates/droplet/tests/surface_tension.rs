@@ -2,11 +2,12 @@
 //! Run in release mode (`cargo test --release`): the scenes are small but real.
 
 use droplet::analysis::asphericity;
+use droplet::datasets::dataset_rows;
 use droplet::scene::Scene;
 use droplet::surface::SurfaceInput;
 use droplet::surface::SurfaceTensionMethod;
 use droplet::surface::classifier::LinearClassifier;
-use droplet::surface::ground_truth::{GroundTruthParams, Scores, dataset_rows};
+use droplet::surface::ground_truth::{GroundTruthParams, Scores};
 use droplet::surface::zorilla2020::{self, Zorilla2020Params};
 use droplet::{Params, Simulation};
 use glam::Vec3A;

@@ -7,7 +7,8 @@
 //! Everything is seeded, so the file is reproducible.
 
 use droplet::Scene;
-use droplet::surface::ground_truth::{GroundTruthParams, dataset_rows};
+use droplet::datasets::dataset_rows;
+use droplet::surface::ground_truth::GroundTruthParams;
 use std::io::Write;
 use std::path::Path;
 

@@ -10,10 +10,9 @@
 //! neighbour) and exact up to the direction sampling: it is meant for labelling
 //! datasets and for tests, not for the simulation.
 
-use super::classifier::{FEATURES, features};
+use super::classifier::FEATURES;
 use crate::Real;
 use crate::neighbours::NeighbourLists;
-use crate::simulation::Simulation;
 use glam::Vec3A;
 use rayon::prelude::*;
 
@@ -62,7 +61,7 @@ pub fn uncovered_fraction(
 
 /// Uncovered fraction of every particle (slot order), from the neighbour lists of the
 /// last density pass. The lists must belong to `positions` (build a fresh
-/// [`Simulation`] from a snapshot, as [`dataset_rows`] does).
+/// [`crate::Simulation`] from a snapshot, as [`crate::datasets::dataset_rows`] does).
 pub fn uncovered_fractions(
     positions: &[Vec3A],
     neighbours: NeighbourLists,
@@ -98,36 +97,6 @@ pub struct Row {
     pub uncovered: Real,
     /// Ground-truth label: `uncovered > threshold`.
     pub surface: bool,
-}
-
-/// Features and ground-truth labels of every particle of `sim`'s current state, in id
-/// order. The state is re-sorted into a fresh simulation first, so that the neighbour
-/// lists belong to the current positions.
-pub fn dataset_rows(sim: &Simulation, params: &GroundTruthParams) -> Vec<Row> {
-    let fresh = Simulation::new(
-        sim.params,
-        sim.container,
-        sim.gravity_mode(),
-        sim.positions().to_vec(),
-        sim.velocities().to_vec(),
-    );
-    let h = fresh.params.support_radius;
-    let x = fresh.positions();
-    let lists = fresh.neighbour_lists();
-    let uncovered = uncovered_fractions(x, lists, h, params);
-    let mut rows: Vec<Row> = (0..x.len())
-        .map(|i| {
-            let nb = lists.others(i).map(|j| x[j]);
-            Row {
-                id: fresh.ids()[i],
-                features: features(x[i], nb, h),
-                uncovered: uncovered[i],
-                surface: uncovered[i] > params.threshold,
-            }
-        })
-        .collect();
-    rows.sort_by_key(|r| r.id);
-    rows
 }
 
 /// Accuracy, precision and recall of a prediction against labels.
