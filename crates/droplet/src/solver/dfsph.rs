@@ -352,6 +352,18 @@ mod tests {
         (sum, sq)
     }
 
+    /// Brute force over all pairs: the summed density of particle `i` once every particle
+    /// has moved by `dt * v`.
+    fn advected_density(input: &DfsphInput, v: &[Vec3A], dt: Real, i: usize) -> f64 {
+        let xi = input.x[i] + dt * v[i];
+        (0..input.x.len())
+            .map(|j| {
+                let r2 = (xi - (input.x[j] + dt * v[j])).length_squared();
+                (input.mass * input.poly6.value_r2(r2)) as f64
+            })
+            .sum()
+    }
+
     #[test]
     fn alpha_matches_a_brute_force_sum_over_all_pairs() {
         let sim = compressed_block();
@@ -377,16 +389,7 @@ mod tests {
         let input = input(&sim);
         let a = glam::Mat3A::from_cols_array(&[0.3, -0.1, 0.2, 0.05, -0.4, 0.1, 0.0, 0.2, 0.25]);
         let v: Vec<Vec3A> = input.x.iter().map(|&x| a * x).collect();
-        let poly6 = input.poly6;
-        let density_at = |dt: Real, i: usize| -> f64 {
-            let xi = input.x[i] + dt * v[i];
-            (0..input.x.len())
-                .map(|j| {
-                    let r2 = (xi - (input.x[j] + dt * v[j])).length_squared();
-                    (input.mass * poly6.value_r2(r2)) as f64
-                })
-                .sum()
-        };
+        let density_at = |dt: Real, i: usize| advected_density(&input, &v, dt, i);
         // Central differences over 5 ms (displacements of ~0.1 mm, well above the f32
         // rounding of the positions); the tolerance is 0.1 % of rho_0 |A|, the rate's scale.
         let dt = 5e-3;
@@ -420,13 +423,7 @@ mod tests {
         assert!(report.converged, "{report:?}");
         // The predicted densities, by brute force, meet the tolerance on average.
         let predicted = |i: usize| -> f64 {
-            let xi = input.x[i] + dt * scratch.v_star[i];
-            let rho: f64 = (0..n)
-                .map(|j| {
-                    let r2 = (xi - (input.x[j] + dt * scratch.v_star[j])).length_squared();
-                    (input.mass * input.poly6.value_r2(r2)) as f64
-                })
-                .sum();
+            let rho = advected_density(&input, &scratch.v_star, dt, i);
             (rho - input.rest_density as f64).max(0.0) / input.rest_density as f64
         };
         let after = (0..n).map(predicted).sum::<f64>() / n as f64;
