@@ -146,6 +146,44 @@ impl CellBlock {
     /// over the candidates (`wide::f32x4`) and a table-driven compaction of each mask.
     #[inline]
     pub fn poly6_sum_and_neighbours(&mut self, x_i: Vec3A, h2: Real, out: &mut Vec<u32>) -> Real {
+        let h2v = wide::f32x4::splat(h2);
+        self.sum_and_neighbours(x_i, h2, out, |r2| {
+            let d = (h2v - r2).fast_max(wide::f32x4::ZERO);
+            d * d * d
+        })
+    }
+
+    /// As [`CellBlock::poly6_sum_and_neighbours`] for the cubic spline: returns
+    /// $\sum_k f(r_k / h)$, the sum without its constant $8/(\pi h^3)$
+    /// ([`crate::kernel::CubicSpline`]).
+    #[inline]
+    pub fn cubic_sum_and_neighbours(&mut self, x_i: Vec3A, h: Real, out: &mut Vec<u32>) -> Real {
+        use wide::f32x4;
+        let inv_h = f32x4::splat(1.0 / h);
+        let (one, two, six, half) = (
+            f32x4::splat(1.0),
+            f32x4::splat(2.0),
+            f32x4::splat(6.0),
+            f32x4::splat(0.5),
+        );
+        self.sum_and_neighbours(x_i, h * h, out, |r2| {
+            let q = r2.sqrt() * inv_h;
+            let a = (one - q).fast_max(f32x4::ZERO);
+            let outer = two * a * a * a;
+            let inner = six * q * q * (q - one) + one;
+            q.simd_le(half).select(inner, outer)
+        })
+    }
+
+    /// The shared body: `weight(r2)` per lane (zero beyond the support).
+    #[inline(always)]
+    fn sum_and_neighbours(
+        &mut self,
+        x_i: Vec3A,
+        h2: Real,
+        out: &mut Vec<u32>,
+        weight: impl Fn(wide::f32x4) -> wide::f32x4,
+    ) -> Real {
         // Compaction ("left packing") of the lanes inside h: `PACK[mask]` holds the lane
         // numbers of the set bits of `mask` as four u16 in one u64, so one chunk's offsets
         // within the block go out as one 8-byte store, whatever the mask, and the count
@@ -156,7 +194,7 @@ impl CellBlock {
         // reallocation in the same loop kept the coordinates and pointers on the stack).
         let (x, y, z, slots) = (&self.x, &self.y, &self.z, &self.slots);
         if slots.len() > OFFSETS {
-            return scan_block(x, y, z, x_i, h2, |c, mut mask| {
+            return scan_block(x, y, z, x_i, h2, &weight, |c, mut mask| {
                 while mask != 0 {
                     out.push(slots[c * LANES + mask.trailing_zeros() as usize]);
                     mask &= mask - 1;
@@ -172,7 +210,7 @@ impl CellBlock {
         let mut found = 0usize;
         let mut base = 0u64;
         const STEP: u64 = LANES as u64 * 0x0001_0001_0001_0001;
-        let sum = scan_block(x, y, z, x_i, h2, |_, mask| {
+        let sum = scan_block(x, y, z, x_i, h2, &weight, |_, mask| {
             let at = (2 * found) & (2 * OFFSETS);
             bytes[at..at + 8].copy_from_slice(&(PACK[mask] + base).to_le_bytes());
             found += usize::from(PACK_COUNT[mask]);
@@ -188,8 +226,8 @@ impl CellBlock {
 }
 
 /// The SIMD pass of [`CellBlock::poly6_sum_and_neighbours`] over padded SoA candidates:
-/// returns $\sum_k (h^2 - r_k^2)_+^3$ and calls `chunk(c, mask)` for each chunk `c` of
-/// `LANES` candidates with the bits of the lanes inside $h$ (`wide::f32x4`).
+/// returns $\sum_k$ `weight`$(r_k^2)$ over the lanes inside $h$ and calls `chunk(c, mask)`
+/// for each chunk `c` of `LANES` candidates with the bits of those lanes (`wide::f32x4`).
 #[inline(always)]
 fn scan_block(
     x: &[Real],
@@ -197,6 +235,7 @@ fn scan_block(
     z: &[Real],
     x_i: Vec3A,
     h2: Real,
+    weight: &impl Fn(wide::f32x4) -> wide::f32x4,
     mut chunk: impl FnMut(usize, usize),
 ) -> Real {
     use wide::f32x4;
@@ -216,8 +255,8 @@ fn scan_block(
         let dy = yi - f32x4::from(<[Real; LANES]>::try_from(ys).unwrap());
         let dz = zi - f32x4::from(<[Real; LANES]>::try_from(zs).unwrap());
         let r2 = dx * dx + dy * dy + dz * dz;
-        let d = (h2v - r2).fast_max(f32x4::ZERO);
-        acc += d * d * d;
+        // The weights vanish beyond the support (and on the far padding lanes).
+        acc += weight(r2);
         chunk(c, r2.simd_lt(h2v).to_bitmask() as usize & 0xf);
     }
     acc.reduce_add()

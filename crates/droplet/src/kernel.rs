@@ -100,6 +100,139 @@ impl Poly6 {
     }
 }
 
+/// Which kernel the density summation uses (and, for DFSPH, the gradient of its solves).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DensityKernel {
+    /// Poly6 (Müller et al. 2003), the seed's; the default for the seed's solver and WCSPH.
+    #[default]
+    Poly6,
+    /// The cubic B-spline (Monaghan 1992), DFSPH's: its gradient is the pressure kernel of
+    /// the solves, so that the predicted density change is the summed density's.
+    CubicSpline,
+}
+
+impl DensityKernel {
+    /// $W(r)$ from $r^2$ (not for hot loops).
+    pub fn value_r2(self, support_radius: Real, r2: Real) -> Real {
+        match self {
+            Self::Poly6 => Poly6::new(support_radius).value_r2(r2),
+            Self::CubicSpline => CubicSpline::new(support_radius).value(r2.sqrt()),
+        }
+    }
+
+    /// $\Phi(d)$, the integral of $W$ over the half space beyond a plane at distance `d`.
+    pub fn half_space_integral(self, support_radius: Real, d: Real) -> Real {
+        match self {
+            Self::Poly6 => Poly6::new(support_radius).half_space_integral(d),
+            Self::CubicSpline => CubicSpline::new(support_radius).half_space_integral(d),
+        }
+    }
+}
+
+/// The cubic B-spline kernel with support radius $h$ (Monaghan 1992; the form of
+/// Bender & Koschier 2017 and SPlisHSPlasH): with $q = r/h$ and $k = 8/(\pi h^3)$,
+/// $W = k\,(6q^3 - 6q^2 + 1)$ for $q \le 1/2$, $W = 2k\,(1 - q)^3$ for $1/2 < q < 1$.
+/// Its gradient peaks at $r = h/3$, well inside the nearest-neighbour distance $h/2$.
+#[derive(Clone, Copy, Debug)]
+pub struct CubicSpline {
+    h: Real,
+    inv_h: Real,
+    norm: Real,
+}
+
+impl CubicSpline {
+    /// The cubic spline with the given support radius (m).
+    pub fn new(support_radius: Real) -> Self {
+        let h = support_radius;
+        Self {
+            h,
+            inv_h: 1.0 / h,
+            norm: 8.0 / (PI * h * h * h),
+        }
+    }
+
+    /// Support radius (m).
+    pub fn support_radius(&self) -> Real {
+        self.h
+    }
+
+    /// $1/h$.
+    pub fn inverse_support_radius(&self) -> Real {
+        self.inv_h
+    }
+
+    /// The constant $k = 8/(\pi h^3)$, so that $W = k f(q)$.
+    pub fn normalisation(&self) -> Real {
+        self.norm
+    }
+
+    /// $W(r)$; zero for $r \ge h$.
+    #[inline(always)]
+    pub fn value(&self, r: Real) -> Real {
+        let q = r * self.inv_h;
+        if q <= 0.5 {
+            self.norm * (6.0 * q * q * (q - 1.0) + 1.0)
+        } else {
+            let a = (1.0 - q).max(0.0);
+            self.norm * 2.0 * a * a * a
+        }
+    }
+
+    /// $\nabla W(x) = W'(r)\,x / r$ with $W' = \frac{k}{h}(18 q^2 - 12 q)$ for $q \le 1/2$
+    /// and $-\frac{6k}{h}(1 - q)^2$ beyond; zero at $r = 0$ and $r \ge h$.
+    #[inline(always)]
+    pub fn gradient(&self, x: Vec3A, r: Real) -> Vec3A {
+        let q = r * self.inv_h;
+        if r <= 0.0 || q >= 1.0 {
+            return Vec3A::ZERO;
+        }
+        let d = if q <= 0.5 {
+            18.0 * q * q - 12.0 * q
+        } else {
+            -6.0 * (1.0 - q) * (1.0 - q)
+        };
+        x * (self.norm * self.inv_h * d / r)
+    }
+
+    /// Integral of $W$ over a plane at distance `d` (1/m), as [`Poly6::plane_integral`]:
+    /// $A(d) = 2\pi k h^2 \int_{d/h}^1 f(q)\,q\,dq$; also $|\int_{z > d} \nabla W\,dV|$.
+    pub fn plane_integral(&self, d: Real) -> Real {
+        let a = (d * self.inv_h).clamp(0.0, 1.0) as f64;
+        // Antiderivatives of f(q) q on the two pieces.
+        let outer = |a: f64| {
+            let u = 1.0 - a;
+            0.5 * u.powi(4) - 0.4 * u.powi(5)
+        };
+        let f1 = |q: f64| 1.2 * q.powi(5) - 1.5 * q.powi(4) + 0.5 * q * q;
+        let integral = if a >= 0.5 {
+            outer(a)
+        } else {
+            f1(0.5) - f1(a) + outer(0.5)
+        };
+        (2.0 * std::f64::consts::PI * self.norm as f64 * (self.h as f64).powi(2) * integral) as Real
+    }
+
+    /// Integral of $W$ over the half space beyond a plane at distance `d`:
+    /// $\Phi(d) = \int_d^h A(z)\,dz$; $\Phi(0) = 1/2$, $\Phi(h) = 0$.
+    pub fn half_space_integral(&self, d: Real) -> Real {
+        let a = (d * self.inv_h).clamp(0.0, 1.0) as f64;
+        // J(a) = int_a^1 I(a') da' with I the inner integral of plane_integral.
+        let outer = |a: f64| {
+            let u = 1.0 - a;
+            u.powi(5) / 10.0 - u.powi(6) / 15.0
+        };
+        let f1 = |q: f64| 1.2 * q.powi(5) - 1.5 * q.powi(4) + 0.5 * q * q;
+        let g1 = |q: f64| 0.2 * q.powi(6) - 0.3 * q.powi(5) + q.powi(3) / 6.0;
+        let i_half = 0.5 * 0.5f64.powi(4) - 0.4 * 0.5f64.powi(5);
+        let j = if a >= 0.5 {
+            outer(a)
+        } else {
+            (0.5 - a) * (f1(0.5) + i_half) - (g1(0.5) - g1(a)) + outer(0.5)
+        };
+        (2.0 * std::f64::consts::PI * self.norm as f64 * (self.h as f64).powi(3) * j) as Real
+    }
+}
+
 /// The spiky kernel, eq. (21): $W(r) = \frac{15}{\pi h^6} (h - r)^3$, used for pressure
 /// because its gradient does not vanish as $r \to 0$.
 #[derive(Clone, Copy, Debug)]
@@ -151,6 +284,21 @@ impl Spiky {
     pub fn gradient(&self, x: Vec3A, r: Real) -> Vec3A {
         x * self.gradient_factor(r)
     }
+
+    /// Support radius (m).
+    pub fn support_radius(&self) -> Real {
+        self.h
+    }
+
+    /// Integral of $W$ over a plane at distance `d` (1/m), as [`Poly6::plane_integral`]:
+    /// $A(d) = 2\pi\int_d^h W(r)\,r\,dr = \frac{30}{h^6}\left(\frac{h\,u^4}{4} - \frac{u^5}{5}\right)$
+    /// with $u = h - d$; also the magnitude of $\int_{z > d} \nabla W\,dV$.
+    pub fn plane_integral(&self, d: Real) -> Real {
+        let h = self.h;
+        let u = (h - d.max(0.0)).max(0.0);
+        let u4 = u * u * u * u;
+        30.0 / h.powi(6) * (0.25 * h * u4 - 0.2 * u4 * u)
+    }
 }
 
 /// The viscosity kernel, eq. (22):
@@ -201,14 +349,23 @@ impl Viscosity {
 /// neighbours the plain $\rho_0 s^3$ would leave the initial state a few percent off
 /// rest density and start every scene with a pressure shock.
 pub fn lattice_mass(rest_density: Real, spacing: Real, support_radius: Real) -> Real {
-    let w = Poly6::new(support_radius);
+    lattice_mass_for(DensityKernel::Poly6, rest_density, spacing, support_radius)
+}
+
+/// [`lattice_mass`] for the given density kernel.
+pub fn lattice_mass_for(
+    kernel: DensityKernel,
+    rest_density: Real,
+    spacing: Real,
+    support_radius: Real,
+) -> Real {
     let n = (support_radius / spacing).ceil() as i32 + 1;
     let mut sum = 0.0f64;
     for i in -n..=n {
         for j in -n..=n {
             for k in -n..=n {
                 let r2 = ((i * i + j * j + k * k) as Real) * spacing * spacing;
-                sum += w.value_r2(r2) as f64;
+                sum += kernel.value_r2(support_radius, r2) as f64;
             }
         }
     }
@@ -251,6 +408,10 @@ mod tests {
             ("poly6", radial_integral(|r| poly6.value_r2(r * r))),
             ("spiky", radial_integral(|r| spiky.value(r))),
             ("viscosity", radial_integral(|r| visc.value(r))),
+            (
+                "cubic spline",
+                radial_integral(|r| CubicSpline::new(H).value(r)),
+            ),
         ] {
             assert!(
                 (integral - 1.0).abs() < 1e-4,
@@ -259,12 +420,14 @@ mod tests {
         }
     }
 
-    /// Plane and half-space integrals against midpoint quadrature in cylindrical shells.
-    #[test]
-    fn wall_integrals_match_quadrature() {
-        let poly6 = Poly6::new(H);
-        assert!((poly6.half_space_integral(0.0) - 0.5).abs() < 1e-5);
-        assert_eq!(poly6.half_space_integral(H), 0.0);
+    /// A kernel's plane integral $A(d)$ (and, if given, its half-space integral
+    /// $\Phi(d)$) against midpoint quadrature in cylindrical shells, at distances `ds`.
+    fn check_wall_integrals(
+        value: impl Fn(Real) -> Real,
+        plane_integral: impl Fn(Real) -> Real,
+        half_space_integral: Option<&dyn Fn(Real) -> Real>,
+        ds: &[Real],
+    ) {
         let n = 400;
         let plane = |d: f64| -> f64 {
             let rho_max = (H as f64 * H as f64 - d * d).max(0.0).sqrt();
@@ -272,29 +435,67 @@ mod tests {
             (0..n)
                 .map(|b| {
                     let rho = (b as f64 + 0.5) * dr;
-                    poly6.value_r2((rho * rho + d * d) as Real) as f64
-                        * 2.0
-                        * std::f64::consts::PI
-                        * rho
-                        * dr
+                    let r = (rho * rho + d * d).sqrt() as Real;
+                    value(r) as f64 * 2.0 * std::f64::consts::PI * rho * dr
                 })
                 .sum()
         };
-        for d in [0.0, 0.013, 0.05, 0.08] {
+        for &d in ds {
             let a = plane(d as f64);
-            let a_exact = poly6.plane_integral(d) as f64;
+            let a_exact = plane_integral(d) as f64;
             assert!(
-                (a - a_exact).abs() < 1e-3 * poly6.plane_integral(0.0) as f64,
+                (a - a_exact).abs() < 1e-3 * plane_integral(0.0) as f64,
                 "plane {d}: {a} vs {a_exact}"
             );
-            let dz = (H - d) as f64 / n as f64;
-            let phi: f64 = (0..n)
-                .map(|k| plane(d as f64 + (k as f64 + 0.5) * dz) * dz)
-                .sum();
-            let phi_exact = poly6.half_space_integral(d) as f64;
+            if let Some(half) = half_space_integral {
+                assert!((half(0.0) - 0.5).abs() < 1e-5);
+                assert!(half(H).abs() < 1e-7);
+                let dz = (H - d) as f64 / n as f64;
+                let phi: f64 = (0..n)
+                    .map(|k| plane(d as f64 + (k as f64 + 0.5) * dz) * dz)
+                    .sum();
+                let phi_exact = half(d) as f64;
+                assert!(
+                    (phi - phi_exact).abs() < 1e-3,
+                    "half space {d}: {phi} vs {phi_exact}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn wall_integrals_match_quadrature() {
+        let ds = [0.0, 0.013, 0.05, 0.07];
+        let poly6 = Poly6::new(H);
+        check_wall_integrals(
+            |r| poly6.value_r2(r * r),
+            |d| poly6.plane_integral(d),
+            Some(&|d| poly6.half_space_integral(d)),
+            &ds,
+        );
+        let cubic = CubicSpline::new(H);
+        check_wall_integrals(
+            |r| cubic.value(r),
+            |d| cubic.plane_integral(d),
+            Some(&|d| cubic.half_space_integral(d)),
+            &ds,
+        );
+        // The spiky plane integral alone (no half-space use).
+        let spiky = Spiky::new(H);
+        check_wall_integrals(|r| spiky.value(r), |d| spiky.plane_integral(d), None, &ds);
+    }
+
+    #[test]
+    fn the_cubic_spline_gradient_matches_finite_differences() {
+        let w = CubicSpline::new(H);
+        for r in [0.1 * H, 0.3 * H, 0.5 * H, 0.7 * H, 0.95 * H] {
+            let x = Vec3A::new(0.6, -0.48, 0.64) * r;
+            let e = 1e-3 * H;
+            let fd = (w.value(r + e) - w.value(r - e)) / (2.0 * e);
+            let g = w.gradient(x, r);
             assert!(
-                (phi - phi_exact).abs() < 1e-3,
-                "half space {d}: {phi} vs {phi_exact}"
+                (g - x / r * fd).length() <= 2e-3 * fd.abs().max(1.0),
+                "r {r}: {g} vs {fd}"
             );
         }
     }

@@ -952,13 +952,18 @@ impl Scene {
         let h = self.support_radius();
         let spacing = f.simulation.particle_spacing;
         let rho_0 = f.material.rest_density;
+        let density_kernel = match f.solver.pressure {
+            crate::solver::PressureSolver::Dfsph => crate::kernel::DensityKernel::CubicSpline,
+            _ => crate::kernel::DensityKernel::Poly6,
+        };
+        let mass = f
+            .simulation
+            .particle_mass
+            .unwrap_or_else(|| crate::kernel::lattice_mass_for(density_kernel, rho_0, spacing, h));
         Params {
             support_radius: h,
             time_step: f.simulation.time_step,
-            particle_mass: f
-                .simulation
-                .particle_mass
-                .unwrap_or_else(|| crate::kernel::lattice_mass(rho_0, spacing, h)),
+            particle_mass: mass,
             rest_density: rho_0,
             stiffness: f.material.stiffness,
             viscosity: f.material.viscosity,
@@ -986,6 +991,7 @@ impl Scene {
             // Validated in `validate`.
             zorilla2020: f.zorilla2020.params().unwrap_or_default(),
             boundary_viscosity: f.boundary.viscosity.unwrap_or(f.material.viscosity),
+            density_kernel,
         }
     }
 
@@ -1040,6 +1046,7 @@ impl Scene {
                     support_radius: params.support_radius,
                     fluid_spacing: spacing,
                     fluid_volume: params.particle_mass / params.rest_density,
+                    kernel: params.density_kernel,
                 },
             )));
         }

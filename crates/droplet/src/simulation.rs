@@ -20,7 +20,7 @@ use crate::block::{CellBlock, LANES, gather_lanes, gather_scalars};
 use crate::boundary::BoundaryParticles;
 use crate::container::{BoxFrame, CubeBox};
 use crate::grid::{Grid, gather};
-use crate::kernel::{Poly6, Spiky, Viscosity};
+use crate::kernel::{CubicSpline, DensityKernel, Poly6, Spiky, Viscosity};
 use crate::solver::dfsph::{self, DfsphInput, DfsphScratch};
 use crate::solver::{
     AdaptiveTimeStep, IterativeParams, PressureSolver, SolveReport, tait_pressure,
@@ -102,6 +102,9 @@ pub struct Params {
     /// Viscosity `mu_b` (Pa s) of the friction between fluid and boundary particles
     /// (`crate::boundary`); 0 is a free-slip boundary. Default 0.5 (the fluid default).
     pub boundary_viscosity: Real,
+    /// Kernel of the density summation (poly6 for the seed's solver and WCSPH, the cubic
+    /// spline for DFSPH, whose solves use its gradient).
+    pub density_kernel: DensityKernel,
 }
 
 impl Default for Params {
@@ -125,6 +128,7 @@ impl Default for Params {
             surface_tension_method: SurfaceTensionMethod::ColorField,
             zorilla2020: Zorilla2020Params::default(),
             boundary_viscosity: 0.5,
+            density_kernel: DensityKernel::Poly6,
         }
     }
 }
@@ -614,7 +618,7 @@ impl Simulation {
             neighbours: NeighbourLists::new(&self.particles.neighbours),
             mass: self.params.particle_mass,
             rest_density: self.params.rest_density,
-            poly6: Poly6::new(self.params.support_radius),
+            kernel: CubicSpline::new(self.params.support_radius),
             walls: self.container.frame(),
             wall_half_spaces: self.wall_half_spaces(),
             boundary: self.boundary.as_deref(),
@@ -656,11 +660,16 @@ impl Simulation {
         let p = &mut self.particles;
         (&mut p.acceleration, &mut p.pressure, &p.v, &p.density)
             .into_par_iter()
-            .zip(scratch.v_star.par_iter().zip(scratch.kappa_sum.par_iter()))
+            .zip(
+                scratch
+                    .v_star
+                    .par_iter()
+                    .zip(scratch.pressure_rho2.par_iter()),
+            )
             .with_min_len(CHUNK)
-            .for_each(|((a, pressure, v, rho), (v_star, kappa))| {
+            .for_each(|((a, pressure, v, rho), (v_star, q))| {
                 *a = (*v_star - *v) / dt;
-                *pressure = rho * kappa;
+                *pressure = rho * rho * q;
             });
         self.dfsph = scratch;
         report
@@ -680,6 +689,8 @@ impl Simulation {
         gather(&mut p.x, &mut p.acceleration, perm);
         gather(&mut p.v, &mut p.acceleration, perm);
         gather(&mut p.ids, &mut p.scratch_u32, perm);
+        // The volumes are recomputed by the density pass; here they are scratch memory.
+        self.dfsph.reorder(perm, &mut p.volume);
     }
 
     /// Stage 2 of [`Simulation::step`] (public for benchmarks; needs stage 1 first):
@@ -702,8 +713,11 @@ impl Simulation {
             clamp_negative_pressure: clamp,
             ..
         } = self.params;
-        let h2 = self.params.support_radius * self.params.support_radius;
+        let h = self.params.support_radius;
+        let h2 = h * h;
         let norm = poly6.normalisation();
+        let kernel = self.params.density_kernel;
+        let cubic = CubicSpline::new(h);
         let (solver, c) = (self.params.pressure_solver, self.params.sound_speed);
         // DFSPH treats the walls as half spaces of fluid (see solver::dfsph).
         let walls = self.container.frame();
@@ -745,7 +759,18 @@ impl Simulation {
                     let i = c * CHUNK + k;
                     lists.starts.push(lists.slots.len() as u32);
                     block.load(grid, x, grid.slot_bin(i));
-                    *rho_i = m * norm * block.poly6_sum_and_neighbours(x[i], h2, &mut lists.slots);
+                    // (m * norm) * sum as before the cubic spline came: the poly6 scenes stay
+                    // bit-identical (m * (norm * sum) rounds differently, and the turning
+                    // pour of tests/boundary.rs then needed one safety-net correction).
+                    *rho_i = match kernel {
+                        DensityKernel::Poly6 => {
+                            m * norm * block.poly6_sum_and_neighbours(x[i], h2, &mut lists.slots)
+                        }
+                        DensityKernel::CubicSpline => {
+                            m * cubic.normalisation()
+                                * block.cubic_sum_and_neighbours(x[i], h, &mut lists.slots)
+                        }
+                    };
                     if let Some(b) = boundary {
                         // Akinci et al. 2012 eq. 6: rho_i += sum_k Psi_k W_ik.
                         lists
@@ -754,7 +779,11 @@ impl Simulation {
                         let volumes = b.volumes();
                         let mut sum = 0.0;
                         b.for_each_near(x[i], |kb, _, r2| {
-                            sum += volumes[kb] * poly6.value_r2(r2);
+                            sum += volumes[kb]
+                                * match kernel {
+                                    DensityKernel::Poly6 => poly6.value_r2(r2),
+                                    DensityKernel::CubicSpline => cubic.value(r2.sqrt()),
+                                };
                             lists.boundary_slots.push(kb as u32);
                         });
                         *rho_i += rho_0 * sum;
@@ -764,7 +793,7 @@ impl Simulation {
                         // with the product rule: fraction = 1 - prod(1 - Phi(d_k)).
                         let mut outside = 1.0;
                         walls.for_each_near_wall(x[i], wall_range, |d, _, _| {
-                            outside *= 1.0 - poly6.half_space_integral(d)
+                            outside *= 1.0 - kernel.half_space_integral(h, d)
                         });
                         *rho_i += rho_0 * (1.0 - outside);
                     }

@@ -169,12 +169,11 @@ pub fn known_deviation(
              it is 1.07, within the target."
         }
         ("hydrostatic", "dfsph", _) if metric.starts_with("pressure gradient") => {
-            "DFSPH's pressure output is rho_i times the kappa applied in the step. Without a warm \
-             start (a warm start made the column blow up at 0.26 s), and with only compression \
-             corrected, particles slightly below rest density get no support until they have \
-             fallen into compression, so the column bounces (about 0.1 m/s r.m.s.) and the \
-             per-step pressure is erratic: slope 0.05 on planes, 0.06 on particle walls with \
-             mu_b = 5 Pa s and 0.95 with mu_b = 1 Pa s, while the density error is at the tolerance."
+            "DFSPH's pressure is the density solve's full pressure (warm-started, time-averaged \
+             over the last quarter of the settling), but the solve stops at its density \
+             tolerance, which fixes the pressure only loosely: at the quick resolution (12 \
+             layers) the profile is 1.05-1.15 rho_0 g d in the interior, and the slope of a \
+             short fit moves with it. The full resolution is the measurement that counts."
         }
         ("dam_break", "muller2003", _) => {
             "The seed's front starts late (Z <= 1 until T = 0.4 on particle walls, 0.6 on planes) \
@@ -189,11 +188,23 @@ pub fn known_deviation(
              particle walls (the default of `droplet validate`) WCSPH is 8.6 % and DFSPH 8.2 % \
              off at the quick resolution."
         }
+        ("dam_break", "dfsph", "particles") => {
+            "DFSPH's front leads Martin & Moyce at T = 0.8-1.6 (by 11.3 % at T = 1.19 at the \
+             quick resolution, 11.9 % at the full one) and meets it within 3 % from T = 2. \
+             SPlisHSPlasH 2.19's DFSPH on the same quick case leads the same way, by up to \
+             8.9 % (peers/splishsplash/dam_break_front.py); the early points of the experiment \
+             are commonly read as delayed by the gate's opening. The first, agitated DFSPH was \
+             at 7.4 %: its noise slowed the front."
+        }
+        ("cube_to_sphere", "dfsph", _) if metric.starts_with("final asphericity") => {
+            "Since DFSPH sums the density with the cubic spline (issue #13) the quick cube ends at \
+             0.053 instead of 0.031 (target 0.05); the colour-field force is still poly6's, on \
+             the new densities. Not investigated (issue #14, surface tension)."
+        }
         ("cube_to_sphere", "dfsph", _) if metric.starts_with("centre-of-mass") => {
             "The colour-field force sigma kappa n is per particle, not pairwise, so it does not \
              conserve momentum; it cancels over a symmetric, calm blob (the seed solver drifts \
-             less than 0.1 mm) but DFSPH keeps the fluid agitated (about 0.1 m/s r.m.s. in a resting \
-             column), and the blob drifts 5.5 mm in 3 s."
+             less than 0.1 mm) but not over an agitated one (issue #14)."
         }
         ("oscillating_drop", "muller2003", _) => {
             "The seed's drop oscillates, but the period depends on the resolution: 17 % short at \
@@ -266,33 +277,41 @@ pub fn hydrostatic(solver: PressureSolver, resolution: Resolution, walls: WallMo
         -0.2 + height
     );
     let mut sim = build(&text);
+    let g = 9.81;
+    let rho_0 = 1000.0;
+    let bins = 10;
+    // Pressure against depth below the free surface (the mean height of the top layer),
+    // binned and averaged over every step of the last quarter of the settling time: the
+    // solvers' per-step pressure carries noise (DFSPH's is determined only up to its
+    // density tolerance), the hydrostatic profile is its mean.
+    let mut sum = vec![(0.0f64, 0usize); bins];
+    let mut accumulate = |sim: &Simulation| {
+        let ys: Vec<f32> = sim.positions().iter().map(|p| p.y).collect();
+        let mut sorted = ys.clone();
+        sorted.sort_by(f32::total_cmp);
+        let surface = sorted[(0.995 * (sorted.len() - 1) as f64) as usize] as f64 + 0.5 * spacing;
+        for (k, &y) in ys.iter().enumerate() {
+            let depth = surface - y as f64;
+            let b = ((depth / height) * bins as f64).floor();
+            if (0.0..bins as f64).contains(&b) {
+                sum[b as usize].0 += sim.pressures()[k] as f64;
+                sum[b as usize].1 += 1;
+            }
+        }
+    };
     let mut avg_error = Vec::new();
     let result = run_until(&mut sim, settle, |s| {
         if s.time() > 0.5 * settle {
             avg_error.push(s.last_report().average_density_error as f64);
+        }
+        if s.time() > 0.75 * settle {
+            accumulate(s);
         }
     });
     let mut out = report("hydrostatic", solver, &sim);
     if let Err(e) = result {
         out.failure = Some(e.to_string());
         return out;
-    }
-    // Pressure against depth below the settled free surface (mean height of the top layer).
-    let ys: Vec<f32> = sim.positions().iter().map(|p| p.y).collect();
-    let mut sorted = ys.clone();
-    sorted.sort_by(f32::total_cmp);
-    let surface = sorted[(0.995 * (sorted.len() - 1) as f64) as usize] as f64 + 0.5 * spacing;
-    let g = 9.81;
-    let rho_0 = 1000.0;
-    let bins = 10;
-    let mut sum = vec![(0.0f64, 0usize); bins];
-    for (k, &y) in ys.iter().enumerate() {
-        let depth = surface - y as f64;
-        let b = ((depth / height) * bins as f64).floor();
-        if (0.0..bins as f64).contains(&b) {
-            sum[b as usize].0 += sim.pressures()[k] as f64;
-            sum[b as usize].1 += 1;
-        }
     }
     let mut simulated = Vec::new();
     let mut reference = Vec::new();
@@ -303,14 +322,25 @@ pub fn hydrostatic(solver: PressureSolver, resolution: Resolution, walls: WallMo
             reference.push((d, rho_0 * g * d));
         }
     }
-    // Least-squares slope through the origin, over the interior bins (the bottom layers are
-    // affected by the floor).
+    // Least-squares slope of p against depth (with an intercept: the free-surface layer
+    // below rest density carries no pressure, which shifts the line by about a spacing),
+    // over the interior bins: the top bin holds the surface layer, and the bottom layers
+    // are affected by the floor.
     let interior: Vec<&(f64, f64)> = simulated
         .iter()
-        .filter(|(d, _)| *d < 0.8 * height)
+        .filter(|(d, _)| *d > 0.1 * height && *d < 0.8 * height)
         .collect();
-    let slope = interior.iter().map(|(d, p)| d * p).sum::<f64>()
-        / interior.iter().map(|(d, _)| d * d).sum::<f64>();
+    let count = interior.len().max(1) as f64;
+    let mean_d = interior.iter().map(|(d, _)| d).sum::<f64>() / count;
+    let mean_p = interior.iter().map(|(_, p)| p).sum::<f64>() / count;
+    let slope = interior
+        .iter()
+        .map(|(d, p)| (d - mean_d) * (p - mean_p))
+        .sum::<f64>()
+        / interior
+            .iter()
+            .map(|(d, _)| (d - mean_d).powi(2))
+            .sum::<f64>();
     let mean_error = avg_error.iter().sum::<f64>() / avg_error.len().max(1) as f64;
     let density_target = match solver {
         PressureSolver::Dfsph => 1e-3,

@@ -230,11 +230,27 @@ max = [0.2, 0.1, 0.2]
          centre of mass moved {:.2} mm, rms speed {rms:.3} m/s",
         1e3 * dy
     );
-    assert!(worst <= 1.05e-3, "average compression {worst}");
-    // Not compressed and nothing through the floor: the centre of mass does not sink.
-    assert!(dy > -0.002, "the column's centre of mass sank by {dy} m");
-    // DFSPH here keeps the column agitated (about 0.1 m/s r.m.s. on particle walls, which
-    // lifts the centre of mass by ~16 mm; on plane walls 0.15 m/s at a 2 ms step, and it
-    // blows up at 5 ms); this checks that it stays bounded.
-    assert!(rms < 0.3 && dy < 0.03, "rms speed {rms} m/s, rise {dy} m");
+    // The solve stops once its predicted average compression is at the tolerance; the
+    // next step measures up to 8 % more while the column settles (second-order terms of the
+    // position update: 1.08e-3 at 0.5 s, 1.01e-3 at 0.9 s).
+    assert!(worst <= 1.1e-3, "average compression {worst}");
+    // Nothing through the floor: the bottom layer stays where the wall particles hold it
+    // (it settles 0.07 spacings into the hollows of the first wall layer). The centre of
+    // mass sinks a few millimetres, not by compression (0.1 %, 0.15 mm here) but because
+    // the settled, disordered packing sums the cubic spline to rho_0 at a number density
+    // about 1 % above the initial lattice's.
+    let bottom = {
+        let mut ys: Vec<f32> = sim.positions().iter().map(|p| p.y).collect();
+        ys.sort_by(f32::total_cmp);
+        let layer = ys.len() / 15;
+        ys[..layer].iter().sum::<f32>() / layer as f32
+    };
+    assert!(
+        bottom > -0.19 - 0.1 * 0.02,
+        "the bottom layer sank to {bottom} m (started at -0.19 m)"
+    );
+    assert!(dy > -0.006, "the column's centre of mass sank by {dy} m");
+    // Calm: the layer at rest (0.018 m/s r.m.s. at 1.5 s; 0.11 m/s before the solver
+    // iterated on the pressure with the cubic spline, issue #13).
+    assert!(rms < 0.05, "rms speed {rms} m/s");
 }

@@ -55,7 +55,7 @@ pub use shapes::{Solid, sample_cube_walls};
 use crate::Real;
 use crate::container::CubeBox;
 use crate::grid::{Grid, gather};
-use crate::kernel::Poly6;
+use crate::kernel::DensityKernel;
 use glam::{Quat, Vec3A};
 
 /// How the box walls act on the fluid.
@@ -82,6 +82,8 @@ pub struct Sampling {
     pub fluid_spacing: Real,
     /// Rest volume of a fluid particle, `m / rho_0` (m^3).
     pub fluid_volume: Real,
+    /// The density kernel (the volumes are $1 / \sum W$ with it).
+    pub kernel: DensityKernel,
 }
 
 impl Sampling {
@@ -92,6 +94,7 @@ impl Sampling {
             support_radius,
             fluid_spacing: spacing,
             fluid_volume: crate::kernel::lattice_mass(1.0, spacing, support_radius),
+            kernel: DensityKernel::Poly6,
         }
     }
 }
@@ -166,7 +169,11 @@ impl BoundaryParticles {
             ..Default::default()
         };
         let lattice_walls = (spacing - sampling.fluid_spacing).abs() <= 1e-6 * spacing;
-        b.compute_volumes(1.0, lattice_walls.then_some(sampling.fluid_volume));
+        b.compute_volumes(
+            1.0,
+            lattice_walls.then_some(sampling.fluid_volume),
+            sampling.kernel,
+        );
         b.placed = None;
         b.update(container);
         b
@@ -174,9 +181,8 @@ impl BoundaryParticles {
 
     /// $V_k = \gamma / \sum_l W_{kl}$ over the boundary particles (pose-independent); the
     /// wall particles get `wall_volume` instead if given.
-    fn compute_volumes(&mut self, gamma: Real, wall_volume: Option<Real>) {
+    fn compute_volumes(&mut self, gamma: Real, wall_volume: Option<Real>, kernel: DensityKernel) {
         let h = self.support_radius;
-        let poly6 = Poly6::new(h);
         let walls = self.wall_particles;
         self.grid.build(&self.local, h);
         gather(
@@ -193,7 +199,7 @@ impl BoundaryParticles {
                 Some(v) if (old as usize) < walls => v,
                 _ => {
                     let mut sum = 0.0;
-                    grid.for_each_neighbour(local, x_k, |_, _, r2| sum += poly6.value_r2(r2));
+                    grid.for_each_neighbour(local, x_k, |_, _, r2| sum += kernel.value_r2(h, r2));
                     gamma / sum
                 }
             })
@@ -330,6 +336,7 @@ impl BoundaryParticles {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kernel::Poly6;
 
     /// Density at fluid lattice node `node` (integer coordinates; 0 is the node half a
     /// spacing inside the walls at -0.5) of a lattice of spacing `s` filling the corner

@@ -2,29 +2,41 @@
 //! Hydrodynamics", SCA 2015, and "Divergence-Free SPH for Incompressible and Viscous
 //! Fluids", IEEE TVCG 23(3), 2017 ("BK17" below).
 //!
-//! Per step, after the neighbourhood and densities: the factor $\alpha_i$ (BK17 eq. 11),
-//! the divergence solve on the current velocities (BK17 sec. 4.2), the non-pressure
-//! accelerations, and the constant-density solve on the predicted velocities (BK17
-//! sec. 4.1), which yields the pressure acceleration. Kernel gradients are those of poly6,
-//! the density kernel: the density solve predicts the change of the summed density, and
-//! with the spiky gradient (as the other solvers' pressure force uses) the prediction was
-//! inconsistent: the solve reported 0.08 % while the next step measured 1.7 %.
+//! Per step, after the neighbourhood and densities: the diagonal $D_i$ of the pressure
+//! system (BK17 eq. 11), the divergence solve on the current velocities (BK17 sec. 4.2),
+//! the non-pressure accelerations, and the constant-density solve on the predicted
+//! velocities $v^*$ (BK17 sec. 4.1), which yields the pressure acceleration.
+//!
+//! Both solves iterate on the pressure itself, $q_i = p_i/\rho_i^2$ (BK17's
+//! $\kappa_i/\rho_i$), by relaxed Jacobi with $q_i \ge 0$ ([`jacobi_solve`]), start from
+//! half the previous step's pressure (warm start, BK17 sec. 4.3) and apply the final
+//! pressure once. The pressure written to frames is $\rho_i^2 q_i$ of the density solve:
+//! the full pressure, hydrostatic in a resting column. (The first version applied each
+//! iteration's $\kappa$ at once, unrelaxed and without a warm start: its pressure output
+//! was a per-step correction about a tenth of the hydrostatic one.)
+//!
+//! Kernel: DFSPH sums the density with the cubic spline ([`crate::kernel::CubicSpline`],
+//! BK17's and SPlisHSPlasH's kernel; the scene picks it with the solver) and the solves use
+//! its gradient, so that the predicted density change is the derivative of the summed
+//! density. Measured on the resting layer of issue #13 (docs/method.md): with the poly6
+//! gradient, whose magnitude peaks at $r = h/\sqrt 5 = 0.45 h$, just inside the
+//! nearest-neighbour distance $h/2$, particles paired up (3,800 pairs closer than 0.2
+//! spacings after 0.75 s at mu = 10 Pa s; r.m.s. speed 0.06-0.16 m/s, up to 8 % density
+//! loss); with the spiky gradient on the poly6 density the pairs went but the mismatch left
+//! the next step's compression at twice the solve's prediction at 5 ms steps, and the
+//! inviscid layer kept 0.25 m/s; with the cubic spline (peak at $h/3$) 0.14, 0.013 and
+//! 0.0034 m/s at mu = 0, 1, 10 Pa s.
 //!
 //! Walls: each plane of the box acts as a half space of fluid at rest density: it adds
-//! $\rho_0\Phi(d)$ to the density (in the shared density pass), and $\rho_0 A(d)\,n$ (the
-//! continuum limit of $\sum_b \Psi_b \nabla W_{ib}$ of Akinci et al. 2012's boundary
-//! particles) to $\alpha$, to the density rate (with the wall's velocity, so the rotating
-//! box works) and to the pressure push, with $\kappa_b = \kappa_i$ mirrored. Without it,
-//! particles next to a wall lack half their neighbours, the solve never sees them
-//! compressed, and the resting column sat at 0.8 % average compression instead of the
-//! tolerance.
+//! $\rho_0\Phi(d)$ to the density (in the shared density pass), and $g = \rho_0 A(d)\,n$
+//! (the continuum limit of $\sum_b \Psi_b \nabla W_{ib}$ of Akinci et al. 2012's boundary
+//! particles, with the kernel's plane integral $A$) to the diagonal, to the density rate (with
+//! the wall's velocity, so the rotating box works) and to the pressure push, with the
+//! fluid particle's own pressure mirrored. Boundary particles enter the same way with
+//! $g = \Psi_b \nabla W_{ib}$.
 //!
-//! Deviations: only compression is corrected (negative density and divergence errors are
-//! clamped to zero, as for free surfaces in BK17 and SPlisHSPlasH). No warm start: a
-//! warm start with the previous step's kappa made the resting column blow up at 0.26 s
-//! and was removed. Without it, the pressure output (`rho_i` times the applied kappa of
-//! the step) is only the step's correction, about a tenth of the hydrostatic pressure in
-//! a resting column, although the density error stays at the tolerance.
+//! Only compression is corrected: pressures are clamped at zero, so particles below rest
+//! density (a free surface) are not pulled together, as in BK17 and SPlisHSPlasH.
 //!
 //! All loops are gathers over the neighbour lists of the density pass, in parallel chunks
 //! of fixed size; error averages are summed per chunk and then in chunk order, so the
@@ -33,7 +45,7 @@
 use super::{IterativeParams, SolveReport};
 use crate::Real;
 use crate::container::BoxFrame;
-use crate::kernel::Poly6;
+use crate::kernel::CubicSpline;
 use crate::neighbours::NeighbourLists;
 use glam::Vec3A;
 use rayon::prelude::*;
@@ -41,17 +53,24 @@ use rayon::prelude::*;
 /// Fixed chunk size for parallel loops and deterministic sums.
 const CHUNK: usize = 1024;
 
-/// Per-particle arrays of the solver, in slot order (recomputed every step, so they need
-/// no reordering).
+/// Per-particle arrays of the solver, in slot order. The pressures of both solves are
+/// kept from one step to the next as warm starts, so [`DfsphScratch::reorder`] follows
+/// the particles' counting sort; the rest is recomputed every step.
 #[derive(Clone, Debug, Default)]
 pub struct DfsphScratch {
-    /// $\alpha_i$.
+    /// $1 / D_i$ with $D_i = |\sum_j m_j \nabla W_{ij} + \sum_b g_b|^2 + \sum_j |m_j \nabla W_{ij}|^2$
+    /// (BK17 eq. 11 without its $\rho_i$: the solves iterate on $p/\rho^2$), 0 for a
+    /// particle without a neighbourhood.
     pub alpha: Vec<Real>,
-    /// Stiffness parameter of the current iteration.
-    pub kappa: Vec<Real>,
-    /// Sum of the applied $\kappa_i$ of both solves in this step (for the pressure
-    /// output, $p_i = \rho_i \sum \kappa_i$); reset by [`compute_alpha`].
-    pub kappa_sum: Vec<Real>,
+    /// $p_i / \rho_i^2$ of the density solve (the pressure, kept as the next warm start).
+    pub pressure_rho2: Vec<Real>,
+    /// $p^v_i / \rho_i^2$ of the divergence solve (kept as the next warm start).
+    pub pressure_rho2_v: Vec<Real>,
+    /// Pressure acceleration of the current iterate.
+    pub accel: Vec<Vec3A>,
+    /// What the solve removes: the predicted compression $\rho^*_i - \rho_0$ (density
+    /// solve) or $\Delta t \max(D\rho_i/Dt, 0)$ (divergence solve), kg/m^3.
+    pub excess: Vec<Real>,
     /// Predicted velocities.
     pub v_star: Vec<Vec3A>,
     /// Relative error of each particle in the current iteration.
@@ -61,19 +80,34 @@ pub struct DfsphScratch {
 impl DfsphScratch {
     fn resize(&mut self, n: usize) {
         self.alpha.resize(n, 0.0);
-        self.kappa.resize(n, 0.0);
-        self.kappa_sum.resize(n, 0.0);
+        self.pressure_rho2.resize(n, 0.0);
+        self.pressure_rho2_v.resize(n, 0.0);
+        self.accel.resize(n, Vec3A::ZERO);
+        self.excess.resize(n, 0.0);
         self.v_star.resize(n, Vec3A::ZERO);
         self.residual.resize(n, 0.0);
+    }
+
+    /// Moves the warm-start pressures along with a counting sort of the particles
+    /// (`permutation[new] = old`); `scratch` is reused memory.
+    pub fn reorder(&mut self, permutation: &[u32], scratch: &mut Vec<Real>) {
+        for a in [&mut self.pressure_rho2, &mut self.pressure_rho2_v] {
+            if a.len() == permutation.len() {
+                crate::grid::gather(a, scratch, permutation);
+            } else {
+                a.clear();
+            }
+        }
     }
 
     /// Heap bytes held.
     pub fn heap_bytes(&self) -> usize {
         4 * (self.alpha.capacity()
-            + self.kappa.capacity()
-            + self.kappa_sum.capacity()
+            + self.pressure_rho2.capacity()
+            + self.pressure_rho2_v.capacity()
+            + self.excess.capacity()
             + self.residual.capacity())
-            + 16 * self.v_star.capacity()
+            + 16 * (self.v_star.capacity() + self.accel.capacity())
     }
 }
 
@@ -89,9 +123,8 @@ pub struct DfsphInput<'a> {
     pub mass: Real,
     /// Rest density (kg/m^3).
     pub rest_density: Real,
-    /// The density kernel, whose gradient the solves use (so that the predicted density
-    /// change is the derivative of the density summation).
-    pub poly6: Poly6,
+    /// The density kernel, whose gradient the solves use (see the module docs).
+    pub kernel: CubicSpline,
     /// The box walls, treated as half spaces of fluid at rest density (see below) when
     /// `wall_half_spaces` is set.
     pub walls: BoxFrame,
@@ -103,6 +136,12 @@ pub struct DfsphInput<'a> {
 }
 
 impl DfsphInput<'_> {
+    /// $\nabla W_{ij}$ of the density kernel (see the module docs).
+    #[inline(always)]
+    fn grad(&self, x_ij: Vec3A) -> Vec3A {
+        self.kernel.gradient(x_ij, x_ij.length())
+    }
+
     /// Calls `f(g, w)` for each solid contribution to fluid particle `i` at `x`: each wall
     /// within the support radius (as a half space) with its density gradient
     /// $g = \rho_0 A(d)\,n$ (what a half space of boundary particles would contribute as
@@ -110,10 +149,10 @@ impl DfsphInput<'_> {
     /// particle with $g = \Psi_k \nabla W_{ik}$ and its velocity.
     #[inline]
     fn for_each_wall(&self, i: usize, x: Vec3A, mut f: impl FnMut(Vec3A, Vec3A)) {
-        let h = self.poly6.support_radius();
+        let h = self.kernel.support_radius();
         if self.wall_half_spaces {
             self.walls.for_each_near_wall(x, h, |d, n, w| {
-                f(n * (self.rest_density * self.poly6.plane_integral(d)), w)
+                f(n * (self.rest_density * self.kernel.plane_integral(d)), w)
             });
         }
         if let Some(b) = self.boundary {
@@ -121,18 +160,18 @@ impl DfsphInput<'_> {
             for &k in self.neighbours.boundary_of(i) {
                 let k = k as usize;
                 let x_ik = x - xb[k];
-                let g = self.poly6.gradient(x_ik, x_ik.length_squared());
+                let g = self.grad(x_ik);
                 f(g * (self.rest_density * volume[k]), vb[k]);
             }
         }
     }
 }
 
-/// BK17 eq. (11): $\alpha_i = \rho_i / (|\sum_j m_j \nabla W_{ij}|^2 + \sum_j |m_j \nabla W_{ij}|^2)$,
+/// The diagonal of the pressure system (BK17 eq. 11 without the $\rho_i$ of its
+/// $\alpha_i$): `alpha[i]` $= 1 / (|\sum_j m_j \nabla W_{ij} + \sum_b g_b|^2 + \sum_j |m_j \nabla W_{ij}|^2)$,
 /// zero where the denominator is tiny (an isolated particle).
 pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
     scratch.resize(input.x.len());
-    scratch.kappa_sum.fill(0.0);
     scratch
         .alpha
         .par_iter_mut()
@@ -144,7 +183,7 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
             let mut sum_sq = 0.0;
             for &j in input.neighbours.of(i) {
                 let x_ij = x_i - input.x[j as usize];
-                let g = input.poly6.gradient(x_ij, x_ij.length_squared()) * input.mass;
+                let g = input.grad(x_ij) * input.mass;
                 sum_grad += g;
                 sum_sq += g.length_squared();
             }
@@ -153,11 +192,10 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
             // A particle with (almost) no neighbours would get a huge factor; like
             // SPlisHSPlasH we leave it uncorrected below a small fraction of the value for a
             // full neighbourhood, m^2 |grad W|^2 at r = h/2 times 10.
-            let r = 0.5 * input.poly6.support_radius();
-            let reference = 10.0
-                * (input.mass * input.poly6.gradient(Vec3A::new(r, 0.0, 0.0), r * r).x).powi(2);
+            let r = 0.5 * input.kernel.support_radius();
+            let reference = 10.0 * (input.mass * input.grad(Vec3A::new(r, 0.0, 0.0)).x).powi(2);
             *alpha = if denominator > 1e-3 * reference {
-                input.density[i] / denominator
+                1.0 / denominator
             } else {
                 0.0
             };
@@ -173,44 +211,146 @@ pub fn deterministic_mean(n: usize, f: impl Fn(usize) -> f64 + Sync) -> f64 {
     sums.iter().sum::<f64>() / n.max(1) as f64
 }
 
-/// $v_i \mathrel{-}= \Delta t \sum_j m_j (\kappa_i / \rho_i + \kappa_j / \rho_j) \nabla W_{ij}$
-/// (BK17 eqs. 9 and 15), in place: reads only positions, densities and `kappa`.
-fn apply_kappa(input: &DfsphInput, kappa: &[Real], dt: Real, v: &mut [Vec3A]) {
-    v.par_iter_mut()
+/// The pressure acceleration of `q` $= p/\rho^2$ (BK17 eqs. 9 and 15 with $\kappa/\rho = p/\rho^2$):
+/// $a_i = -\sum_j m_j (q_i + q_j) \nabla W_{ij} - q_i \sum_b g_b$; the solids push with
+/// the fluid particle's own pressure (mirrored, Akinci et al. 2012).
+fn pressure_accelerations(input: &DfsphInput, q: &[Real], accel: &mut [Vec3A]) {
+    accel
+        .par_iter_mut()
         .enumerate()
         .with_min_len(CHUNK)
-        .for_each(|(i, v_i)| {
+        .for_each(|(i, a_i)| {
             let x_i = input.x[i];
-            let k_i = kappa[i] / input.density[i];
-            let mut dv = Vec3A::ZERO;
+            let q_i = q[i];
+            let mut a = Vec3A::ZERO;
             for &j in input.neighbours.of(i) {
                 let j = j as usize;
                 let x_ij = x_i - input.x[j];
-                let k = k_i + kappa[j] / input.density[j];
-                dv += input.poly6.gradient(x_ij, x_ij.length_squared()) * (input.mass * k);
+                a -= input.grad(x_ij) * (input.mass * (q_i + q[j]));
             }
-            input.for_each_wall(i, x_i, |g, _| dv += g * k_i);
-            *v_i -= dt * dv;
+            if q_i != 0.0 {
+                input.for_each_wall(i, x_i, |g, _| a -= g * q_i);
+            }
+            *a_i = a;
         });
 }
 
-/// $\frac{D\rho_i}{Dt} = \sum_j m_j (v_i - v_j) \cdot \nabla W_{ij}$ (BK17 eq. 8).
+/// $\frac{D\rho_i}{Dt} = \sum_j m_j (v_i - v_j) \cdot \nabla W_{ij} + \sum_b (v_i - v_b) \cdot g_b$
+/// (BK17 eq. 8). With `v` the pressure accelerations instead of velocities, it is the
+/// rate at which they change the density rate.
 #[inline]
-fn density_rate(input: &DfsphInput, v: &[Vec3A], i: usize) -> Real {
+fn density_rate(input: &DfsphInput, v: &[Vec3A], i: usize, solids_move: bool) -> Real {
     let x_i = input.x[i];
     let v_i = v[i];
     let mut rate = 0.0;
     for &j in input.neighbours.of(i) {
         let j = j as usize;
         let x_ij = x_i - input.x[j];
-        rate += input.mass * (v_i - v[j]).dot(input.poly6.gradient(x_ij, x_ij.length_squared()));
+        rate += input.mass * (v_i - v[j]).dot(input.grad(x_ij));
     }
-    input.for_each_wall(i, x_i, |g, w| rate += (v_i - w).dot(g));
+    if solids_move {
+        input.for_each_wall(i, x_i, |g, w| rate += (v_i - w).dot(g));
+    } else {
+        input.for_each_wall(i, x_i, |g, _| rate += v_i.dot(g));
+    }
     rate
 }
 
-/// Divergence solve (BK17 algorithm 2): makes $D\rho/Dt \le 0$ up to the tolerance by
-/// correcting `v` in place.
+/// Relaxation of the Jacobi iteration. The pressure system's matrix is not diagonally
+/// dominant (a particle's neighbours together weigh about as much as its diagonal), and
+/// undamped Jacobi overshoots: with it (the original per-iteration form of BK17's
+/// algorithms) the resting layer of issue #13 kept 0.12-0.16 m/s of noise and lost up to
+/// 8 % of its density at 10 Pa s. 0.5 is the value of IISPH (Ihmsen et al. 2014).
+const JACOBI_RELAXATION: Real = 0.5;
+
+/// Fraction of the previous step's pressure a solve starts from (BK17 sec. 4.3's warm
+/// start; see docs/method.md for the measurement behind the value).
+pub const WARM_START: Real = 0.5;
+
+/// Neighbours (fluid and solid) below which a particle takes no part in the divergence
+/// solve: its velocity divergence is not resolved (particle deficiency at a free surface).
+const MIN_DIVERGENCE_NEIGHBOURS: usize = 20;
+
+/// Solves $A q = -$`excess` for $q = p/\rho^2 \ge 0$ by relaxed Jacobi iterations, where
+/// $(A q)_i = \Delta t^2 \left(\sum_j m_j (a_i - a_j) \cdot \nabla W_{ij} + \sum_b a_i \cdot g_b\right)$
+/// is the density change that the pressure accelerations $a(q)$ cause over a step;
+/// $A_{ii} = -\Delta t^2 D_i$. `q` holds the last step's pressure on entry (the warm start,
+/// [`warm_start`]) and the pressure on exit;
+/// `v` gets $\Delta t\,a(q)$. Each iteration's error is the average predicted
+/// compression, $\max(\mathrm{excess}_i + (Aq)_i, 0) / \rho_0$.
+#[allow(clippy::too_many_arguments)]
+fn jacobi_solve(
+    input: &DfsphInput,
+    dt: Real,
+    (tolerance, min_iterations, max_iterations): (Real, u32, u32),
+    excess: &[Real],
+    q: &mut [Real],
+    alpha: &[Real],
+    accel: &mut [Vec3A],
+    residual: &mut [Real],
+    v: &mut [Vec3A],
+) -> SolveReport {
+    let n = input.x.len();
+    let rho_0 = input.rest_density;
+    let mut report = SolveReport::default();
+    let dt2 = dt * dt;
+    warm_start(excess, q);
+    loop {
+        pressure_accelerations(input, q, accel);
+        let a: &[Vec3A] = accel;
+        (&mut q[..], &mut residual[..])
+            .into_par_iter()
+            .enumerate()
+            .with_min_len(CHUNK)
+            .for_each(|(i, (q_i, res))| {
+                let predicted = excess[i] + dt2 * density_rate(input, a, i, false);
+                *res = predicted.max(0.0) / rho_0;
+                *q_i = (*q_i + JACOBI_RELAXATION * predicted * alpha[i] / dt2).max(0.0);
+            });
+        let res: &[Real] = residual;
+        let error = deterministic_mean(n, |i| res[i] as f64) as Real;
+        report.error = error;
+        report.converged = error <= tolerance;
+        report.iterations += 1;
+        if (report.converged && report.iterations >= min_iterations)
+            || report.iterations >= max_iterations
+        {
+            break;
+        }
+    }
+    pressure_accelerations(input, q, accel);
+    v.par_iter_mut()
+        .zip(accel.par_iter())
+        .with_min_len(CHUNK)
+        .for_each(|(v, a)| *v += dt * *a);
+    report
+}
+
+/// Starts `q` from [`WARM_START`] times the last step's pressure where the particle is to
+/// be corrected, and from 0 elsewhere.
+fn warm_start(excess: &[Real], q: &mut [Real]) {
+    q.par_iter_mut()
+        .zip(excess.par_iter())
+        .with_min_len(CHUNK)
+        .for_each(|(q, e)| *q = if *e > 0.0 { WARM_START * *q } else { 0.0 });
+}
+
+/// Sets `excess[i] = f(i, rate_i)` with the density rate of `v` (fluid and moving solids).
+fn set_excess(
+    input: &DfsphInput,
+    v: &[Vec3A],
+    excess: &mut [Real],
+    f: impl Fn(usize, Real) -> Real + Sync,
+) {
+    excess
+        .par_iter_mut()
+        .enumerate()
+        .with_min_len(CHUNK)
+        .for_each(|(i, e)| *e = f(i, density_rate(input, v, i, true)));
+}
+
+/// Divergence solve (BK17 algorithm 2): makes $D\rho/Dt \le 0$ up to the tolerance (the
+/// average compression rate times `dt`, relative to $\rho_0$) by correcting `v` in place.
 pub fn divergence_solve(
     input: &DfsphInput,
     params: &IterativeParams,
@@ -218,87 +358,74 @@ pub fn divergence_solve(
     v: &mut [Vec3A],
     scratch: &mut DfsphScratch,
 ) -> SolveReport {
-    let n = input.x.len();
-    let rho_0 = input.rest_density;
-    let mut report = SolveReport::default();
-    loop {
-        // kappa^v_i = (1/dt) max(Drho/Dt, 0) alpha_i (BK17 eq. 16).
-        let v_now: &[Vec3A] = v;
-        let alpha = &scratch.alpha;
-        (&mut scratch.kappa[..], &mut scratch.residual[..])
-            .into_par_iter()
-            .enumerate()
-            .with_min_len(CHUNK)
-            .for_each(|(i, (k, res))| {
-                let rate = density_rate(input, v_now, i).max(0.0);
-                *k = rate / dt * alpha[i];
-                *res = rate * dt / rho_0;
-                // kappa^v has units of kappa: its push is dt sum m (k_i/rho_i + ...) grad W.
-            });
-        let residual = &scratch.residual;
-        let error = deterministic_mean(n, |i| residual[i] as f64) as Real;
-        report.error = error;
-        if error <= params.divergence_tolerance || report.iterations >= params.max_iterations {
-            report.converged = error <= params.divergence_tolerance;
-            return report;
+    set_excess(input, v, &mut scratch.excess, |i, rate| {
+        let count = input.neighbours.of(i).len() + input.neighbours.boundary_of(i).len();
+        if count < MIN_DIVERGENCE_NEIGHBOURS {
+            0.0
+        } else {
+            dt * rate.max(0.0)
         }
-        apply_kappa(input, &scratch.kappa, dt, v);
-        scratch
-            .kappa_sum
-            .par_iter_mut()
-            .zip(scratch.kappa.par_iter())
-            .for_each(|(t, k)| *t += k);
-        report.iterations += 1;
-    }
+    });
+    let limits = (params.divergence_tolerance, 1, params.max_iterations);
+    let DfsphScratch {
+        alpha,
+        pressure_rho2_v,
+        accel,
+        excess,
+        residual,
+        ..
+    } = scratch;
+    jacobi_solve(
+        input,
+        dt,
+        limits,
+        excess,
+        pressure_rho2_v,
+        alpha,
+        accel,
+        residual,
+        v,
+    )
 }
 
 /// Constant-density solve (BK17 algorithm 3) on the predicted velocities `v_star`:
-/// $\rho^*_i = \rho_i + \Delta t\,D\rho_i/Dt$, $\kappa_i = \max(\rho^*_i - \rho_0, 0)\,\alpha_i / \Delta t^2$.
-/// Accumulates $\sum \kappa_i$ in `scratch.kappa_sum`.
+/// removes the predicted compression $\rho_i + \Delta t\,D\rho_i/Dt(v^*) - \rho_0$ up to
+/// the tolerance; `v_star` gets the pressure's velocity change and `pressure_rho2` the
+/// pressure $p_i/\rho_i^2$.
 pub fn density_solve(
     input: &DfsphInput,
     params: &IterativeParams,
     dt: Real,
     scratch: &mut DfsphScratch,
 ) -> SolveReport {
-    let n = input.x.len();
-    let rho_0 = input.rest_density;
-    let mut report = SolveReport::default();
+    set_excess(input, &scratch.v_star, &mut scratch.excess, |i, rate| {
+        input.density[i] + dt * rate - input.rest_density
+    });
+    let limits = (
+        params.density_tolerance,
+        params.min_iterations,
+        params.max_iterations,
+    );
     let DfsphScratch {
         alpha,
-        kappa,
-        kappa_sum,
-        v_star,
+        pressure_rho2,
+        accel,
+        excess,
         residual,
+        v_star,
+        ..
     } = scratch;
-    loop {
-        let v_now: &[Vec3A] = v_star;
-        (&mut kappa[..], &mut residual[..])
-            .into_par_iter()
-            .enumerate()
-            .with_min_len(CHUNK)
-            .for_each(|(i, (k, res))| {
-                let excess =
-                    (input.density[i] + dt * density_rate(input, v_now, i) - rho_0).max(0.0);
-                *k = excess * alpha[i] / (dt * dt);
-                *res = excess / rho_0;
-            });
-        let res: &[Real] = residual;
-        let error = deterministic_mean(n, |i| res[i] as f64) as Real;
-        report.error = error;
-        if (error <= params.density_tolerance && report.iterations >= params.min_iterations)
-            || report.iterations >= params.max_iterations
-        {
-            report.converged = error <= params.density_tolerance;
-            return report;
-        }
-        apply_kappa(input, kappa, dt, v_star);
-        kappa_sum
-            .par_iter_mut()
-            .zip(kappa.par_iter())
-            .for_each(|(t, k)| *t += k);
-        report.iterations += 1;
-    }
+    jacobi_solve(
+        input,
+        dt,
+        limits,
+        excess,
+        pressure_rho2,
+        alpha,
+        accel,
+        residual,
+        v_star,
+    )
 }
 
 #[cfg(test)]
@@ -333,7 +460,7 @@ mod tests {
             neighbours: sim.neighbour_lists(),
             mass: sim.params.particle_mass,
             rest_density: sim.params.rest_density,
-            poly6: Poly6::new(sim.params.support_radius),
+            kernel: CubicSpline::new(sim.params.support_radius),
             walls: sim.container.frame(),
             wall_half_spaces: true,
             boundary: None,
@@ -345,7 +472,7 @@ mod tests {
         let (mut sum, mut sq) = (Vec3A::ZERO, 0.0);
         for j in 0..input.x.len() {
             let x_ij = input.x[i] - input.x[j];
-            let g = input.poly6.gradient(x_ij, x_ij.length_squared()) * input.mass;
+            let g = input.grad(x_ij) * input.mass;
             sum += g;
             sq += g.length_squared();
         }
@@ -355,11 +482,12 @@ mod tests {
     /// Brute force over all pairs: the summed density of particle `i` once every particle
     /// has moved by `dt * v`.
     fn advected_density(input: &DfsphInput, v: &[Vec3A], dt: Real, i: usize) -> f64 {
+        let kernel = input.kernel;
         let xi = input.x[i] + dt * v[i];
         (0..input.x.len())
             .map(|j| {
                 let r2 = (xi - (input.x[j] + dt * v[j])).length_squared();
-                (input.mass * input.poly6.value_r2(r2)) as f64
+                (input.mass * kernel.value(r2.sqrt())) as f64
             })
             .sum()
     }
@@ -372,7 +500,7 @@ mod tests {
         compute_alpha(&input, &mut scratch);
         for i in 0..input.x.len() {
             let (sum, sq) = brute_gradients(&input, i);
-            let expected = input.density[i] / (sum.length_squared() + sq);
+            let expected = 1.0 / (sum.length_squared() + sq);
             let got = scratch.alpha[i];
             assert!(
                 (got - expected).abs() <= 1e-4 * expected,
@@ -397,7 +525,7 @@ mod tests {
             * a.to_cols_array().iter().map(|c| c * c).sum::<Real>().sqrt())
             as f64;
         for i in (0..input.x.len()).step_by(37) {
-            let rate = density_rate(&input, &v, i) as f64;
+            let rate = density_rate(&input, &v, i, true) as f64;
             let fd = (density_at(dt, i) - density_at(-dt, i)) / (2.0 * dt as f64);
             assert!(
                 (rate - fd).abs() <= 1e-3 * scale,

@@ -1,0 +1,103 @@
+//! The resting layer of issue #13: a 0.5 m box, water filling 0.46 x 0.26 x 0.46 m
+//! (spacing 0.02 m, h = 0.04 m), particle walls, a fixed time step, then the r.m.s. and
+//! max speed and the density error every 0.25 s (`EVERY=K`: every K steps).
+//! `cargo run --release -p droplet --example resting_tank -- SOLVER MU [DT] [DURATION]`
+//! (MU in Pa s); `peers/resting_tank.sh` runs it next to SPlisHSPlasH. `WHERE=1` adds where
+//! the particles compressed by more than 5 % are (distance to the nearest wall, 1 cm
+//! bins) and how many particle pairs are closer than 0.2, 0.4, 0.6, 0.8 spacings (pairing).
+use droplet::Real;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let solver = args.get(1).map_or("dfsph", |s| s.as_str());
+    let viscosity: f64 = args.get(2).map_or(0.0, |s| s.parse().unwrap());
+    let dt: f64 = args.get(3).map_or(1e-3, |s| s.parse().unwrap());
+    let duration: f64 = args.get(4).map_or(2.0, |s| s.parse().unwrap());
+    let text = format!(
+        r#"version = 1
+name = "resting tank"
+[simulation]
+particle_spacing = 0.02
+support_radius = 0.04
+time_step = {dt}
+duration = {duration}
+[material]
+rest_density = 1000.0
+stiffness = 1000.0
+viscosity = {viscosity}
+[solver]
+pressure = "{solver}"
+adaptive_time_step = false
+sound_speed = 18.7
+[boundary]
+walls = "particles"
+[container]
+size = 0.5
+[gravity]
+mode = "fixed"
+vector = [0.0, -9.81, 0.0]
+[[fluid]]
+shape = "box"
+min = [-0.23, -0.25, -0.23]
+max = [0.23, 0.01, 0.23]
+"#
+    );
+    let scene = droplet::Scene::parse_in(&text, "resting tank", std::path::Path::new(".")).unwrap();
+    let mut sim = scene.build().unwrap();
+    println!("particles {}", sim.len());
+    let every = std::env::var("EVERY")
+        .map(|s| s.parse().unwrap())
+        .unwrap_or((0.25 / dt).round() as u64);
+    let rho_0 = sim.params.rest_density;
+    while sim.time() < duration - 0.5 * dt {
+        let r = sim.step().unwrap();
+        if sim.step_count().is_multiple_of(every) {
+            let v = sim.velocities();
+            let rms =
+                (v.iter().map(|v| v.length_squared() as f64).sum::<f64>() / v.len() as f64).sqrt();
+            let vmax = v.iter().map(|v| v.length()).fold(0.0, Real::max);
+            let rho = sim.densities();
+            let mean = rho.iter().map(|&r| r as f64).sum::<f64>() / rho.len() as f64;
+            let com = sim.center_of_mass();
+            let over = rho.iter().filter(|&&r| r > 1.05 * rho_0).count();
+            print!("over5% {over} ");
+            if std::env::var("WHERE").is_ok() {
+                let x = sim.positions();
+                let mut hist = [0usize; 8];
+                for (k, &r) in rho.iter().enumerate() {
+                    if r > 1.05 * rho_0 {
+                        let d = 0.25 - x[k].abs().max_element().min(0.25);
+                        let dy = x[k].y + 0.25;
+                        hist[((d.min(dy) / 0.01) as usize).min(7)] += 1;
+                    }
+                }
+                print!("wall-distance histogram (1 cm bins) {hist:?} ");
+                let mut close = [0usize; 4];
+                for a in 0..x.len() {
+                    for b in a + 1..x.len() {
+                        let r = (x[a] - x[b]).length() / 0.02;
+                        if r < 0.8 {
+                            close[((r / 0.2) as usize).min(3)] += 1;
+                        }
+                    }
+                }
+                print!("pairs closer than 0.2/0.4/0.6/0.8 spacings {close:?} ");
+            }
+            println!(
+                "t {:.2} rms {:.4} max {:.3} mean_rho_err {:+.3}% max_err {:.2}% iters {:?} com_y {:.4}",
+                sim.time(),
+                rms,
+                vmax,
+                100.0 * (mean / rho_0 as f64 - 1.0),
+                100.0 * r.max_density_error,
+                (
+                    r.divergence_solve
+                        .map(|s| (s.iterations, s.error, s.converged)),
+                    r.density_solve
+                        .map(|s| (s.iterations, s.error, s.converged))
+                ),
+                com[1]
+            );
+        }
+    }
+}
