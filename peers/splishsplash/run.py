@@ -24,10 +24,10 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
 
-HERE = os.path.dirname(os.path.abspath(__file__))
+import common
+
 METHODS = {"wcsph": 0, "dfsph": 4}  # SPlisHSPlasH simulationMethod numbers
 
 
@@ -50,21 +50,8 @@ def make_scene(method, particles, dt, extras):
     lo = -0.5 + r - spacing
     block_min = [lo, lo, lo]
     block_max = [lo + (n + 1) * spacing for n in (nx, ny, nz)]
-    config = {
-        "particleRadius": r,
-        "timeStepSize": dt,
-        "cflMethod": 0,
-        "simulationMethod": METHODS[method],
-        "gravitation": [0.0, -9.81, 0.0],
-        "boundaryHandlingMethod": 0,  # Akinci 2012 particles
-        "enableZSort": False,
-        "enablePartioExport": False,
-        "enableVTKExport": False,
-        "enableRigidBodyExport": False,
-        "enableStateExport": False,
-        "numberOfStepsPerRenderUpdate": 1,
-        "pause": False,
-    }
+    # NOTE: 2.19 reads per-method settings only nested under Configuration.<method>; see resting_tank.py
+    config = common.configuration(r, dt, METHODS[method])
     if method == "wcsph":
         # linear EOS p = B (rho/rho0 - 1) with B = k rho0 equals Droplet's p = k (rho - rho0)
         # with k = 1000 (c = sqrt(1000) m/s).
@@ -97,28 +84,8 @@ def make_scene(method, particles, dt, extras):
     scene = {
         "Configuration": config,
         "Materials": [material],
-        "RigidBodies": [
-            {
-                "geometryFile": os.path.join(HERE, "box.obj"),
-                "translation": [0.0, 0.0, 0.0],
-                "rotationAxis": [1.0, 0.0, 0.0],
-                "rotationAngle": 0.0,
-                "scale": [wall, wall, wall],
-                "isDynamic": False,
-                "isWall": True,
-                "samplingMode": 1,  # regular triangle sampling
-            }
-        ],
-        "FluidBlocks": [
-            {
-                "id": "Fluid",
-                "denseMode": 0,
-                "start": block_min,
-                "end": block_max,
-                "translation": [0.0, 0.0, 0.0],
-                "scale": [1.0, 1.0, 1.0],
-            }
-        ],
+        "RigidBodies": [common.wall_rigid_body(wall)],
+        "FluidBlocks": [common.fluid_block(block_min, block_max)],
     }
     return scene, spacing, h, dt, nx * ny * nz
 
@@ -140,8 +107,8 @@ def main():
     )
     if args.scene_out:
         # for a scene file kept next to box.obj: path relative to the scene file
-        box = os.path.join(HERE, "box.obj")
-        rel = os.path.relpath(box, os.path.dirname(os.path.abspath(args.scene_out)))
+        rel = os.path.relpath(
+            common.BOX_OBJ, os.path.dirname(os.path.abspath(args.scene_out)))
         scene["RigidBodies"][0]["geometryFile"] = rel
         with open(args.scene_out, "w") as f:
             json.dump(scene, f, indent=2)
@@ -150,34 +117,14 @@ def main():
 
     import pysplishsplash as sph  # after the argument check: the import is slow
 
-    out_dir = tempfile.mkdtemp(prefix="droplet-peers-sph-")
-    scene_file = os.path.join(out_dir, "scene.json")
-    with open(scene_file, "w") as f:
-        json.dump(scene, f, indent=2)
+    base, _, t_init = common.init_simulator(sph, scene)
 
-    base = sph.Exec.SimulatorBase()
-    base.init(
-        sceneFile=scene_file,
-        useCache=False,
-        outputDir=out_dir,
-        initialPause=False,
-        useGui=False,
-        stopAt=1.0e9,
-    )
-    t_init = time.perf_counter()
-    base.initSimulation()
-    t_init = time.perf_counter() - t_init
-
-    # runSimulation() does the deferred boundary initialisation, then calls
-    # timeStepNoGUI() until stopAt; the callback stamps every step and ends the run
-    # after warmup + steps by moving stopAt below the current time.
+    # The callback stamps every step; the run ends after warmup + steps + 1 of them.
     tm = sph.TimeManager.getCurrent()
     stamps = []
 
-    def on_step():
+    def on_step(k):
         stamps.append((time.perf_counter(), tm.getTime()))
-        if len(stamps) == args.warmup + args.steps + 1:
-            base.setValueFloat(base.STOP_AT, tm.getTime() * 0.5)
 
     if args.kernel == "muller":
         # poly6 density / spiky gradient, as Droplet; the scene's "kernel" keys are
@@ -185,8 +132,7 @@ def main():
         sim = sph.Simulation.getCurrent()
         sim.setValueInt(sim.KERNEL_METHOD, 2)
         sim.setValueInt(sim.GRAD_KERNEL_METHOD, 3)
-    base.setTimeStepCB(on_step)
-    base.runSimulation()
+    common.run_steps(sph, base, args.warmup + args.steps + 1, on_step)
     (t0, s0), (t1, s1) = stamps[args.warmup], stamps[args.warmup + args.steps]
     wall = t1 - t0
     sim_time = s1 - s0
@@ -207,7 +153,7 @@ def main():
 
     pos = [fluid.getPosition(i) for i in range(0, n, max(1, n // 1000))]
     bad = sum(1 for p in pos if not all(math.isfinite(c) and abs(c) < 0.6 for c in p))
-    threads = int(os.environ.get("OMP_NUM_THREADS", os.cpu_count() or 1))
+    threads = common.threads()
     rate = n * args.steps / wall
     print(
         json.dumps(

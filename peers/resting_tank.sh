@@ -1,0 +1,81 @@
+#!/usr/bin/env bash
+# The resting layer of issue #13 in Droplet and SPlisHSPlasH, side by side.
+#
+# Scene (crates/droplet/examples/resting_tank.rs, peers/splishsplash/resting_tank.py):
+# closed 0.5 m box centred at the origin, water in x, z in [-0.23, 0.23], y in
+# [-0.25, 0.01] on a 0.02 m cell-centre lattice (6,877 particles), h = 0.04 m, particle
+# walls, DFSPH with 0.1 % tolerances, fixed 1 ms step, 2 s, gravity -9.81 m/s^2 along y.
+# For each kinematic viscosity NU (SPlisHSPlasH "Standard viscosity", fluid and walls)
+# Droplet runs with the dynamic viscosity MU = 1000 NU (its walls default to the same).
+#
+# Prints a markdown table of the state at the end; appends every JSON line (samples
+# every 0.25 s, SPlisHSPlasH's summary) to peers/results-resting_tank.jsonl (ignored), tagged with "run".
+#
+# Needs: cargo build --release -p droplet --example resting_tank, and peers/.venv with
+# pysplishsplash (python3 -m venv peers/.venv && peers/.venv/bin/pip install
+# pysplishsplash==2.19.0).
+#
+# usage: peers/resting_tank.sh [NU...]   (default: 0 0.001 0.01)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+NUS=("$@")
+[ ${#NUS[@]} -eq 0 ] && NUS=(0 0.001 0.01)
+DURATION=${DURATION:-2}
+DT=1e-3
+DROPLET=${DROPLET:-./target/release/examples/resting_tank}
+OUT=${OUT:-peers/results-resting_tank.jsonl}
+RUN=$(date -u +%Y-%m-%dT%H:%M:%SZ)
+TMP=$(mktemp -d)
+trap 'rm -rf "$TMP"' EXIT
+# Run a copy: a rebuild during the run must not change the Droplet rows half-way.
+cp "$DROPLET" "$TMP/resting_tank"
+BUILD=$(sha256sum "$TMP/resting_tank" | cut -c1-12)
+
+# Droplet's lines "... t 0.25 rms R max M mean_rho_err E% max_err C% ... com_y Y" as JSON
+# (max_err counts compression only: max(rho/rho_0 - 1, 0)).
+droplet_json() { # nu mu build
+  python3 -c '
+import json, sys
+nu, mu, build = float(sys.argv[1]), float(sys.argv[2]), sys.argv[3]
+for line in sys.stdin:
+    w = line.split()
+    if "t" not in w or "rms" not in w:
+        continue
+    get = lambda key: float(w[w.index(key) + 1].rstrip("%"))
+    print(json.dumps({"code": "droplet", "nu": nu, "mu": mu, "t": get("t"),
+                      "rms": get("rms"), "max": get("max"),
+                      "mean_rho_err_pct": get("mean_rho_err"),
+                      "max_rho_err_pct": get("max_err"), "com_y": get("com_y"),
+                      "build_sha256": build}))
+' "$1" "$2" "$3"
+}
+
+for nu in "${NUS[@]}"; do
+  mu=$(python3 -c "print(1000 * $nu)")
+  echo "nu = $nu m^2/s (mu = $mu Pa s): SPlisHSPlasH ..." >&2
+  OMP_NUM_THREADS=2 LD_PRELOAD=/lib/x86_64-linux-gnu/libGLdispatch.so.0 \
+    peers/.venv/bin/python peers/splishsplash/resting_tank.py \
+    --nu "$nu" --duration $DURATION --dt $DT 2>/dev/null | grep '^{' >>"$TMP/rows"
+  echo "nu = $nu m^2/s (mu = $mu Pa s): Droplet ..." >&2
+  "$TMP/resting_tank" dfsph "$mu" $DT $DURATION | droplet_json "$nu" "$mu" "$BUILD" >>"$TMP/rows"
+done
+
+python3 - "$TMP/rows" "$OUT" "$RUN" "$DURATION" <<'EOF'
+import json, sys
+tmp, out, run, duration = sys.argv[1], sys.argv[2], sys.argv[3], float(sys.argv[4])
+rows = [json.loads(line) for line in open(tmp)]
+with open(out, "a") as f:
+    for r in rows:
+        f.write(json.dumps({"run": run, **r}) + "\n")
+end = {(r["code"], r["nu"]): r for r in rows
+       if not r.get("summary") and abs(r["t"] - duration) < 1e-6}
+cell = lambda r: ("%.4f / %.3f / %+.3f%% / %.2f%%" % (
+    r["rms"], r["max"], r["mean_rho_err_pct"], r["max_rho_err_pct"]) if r else "n/a")
+print(f"State at t = {duration:g} s: rms speed (m/s) / max speed (m/s) / "
+      "mean(rho/rho_0 - 1) / max(rho/rho_0 - 1)\n")
+print("| nu (m^2/s) | mu (Pa s) | SPlisHSPlasH DFSPH | Droplet DFSPH |")
+print("|---|---|---|---|")
+for nu in sorted({nu for _, nu in end}):
+    print(f"| {nu:g} | {1000 * nu:g} | {cell(end.get(('splishsplash', nu)))} "
+          f"| {cell(end.get(('droplet', nu)))} |")
+EOF
