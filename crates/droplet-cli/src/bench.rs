@@ -1,4 +1,4 @@
-//! `droplet bench`: speed of the seed's step on built-in dam-break cases.
+//! `droplet bench`: speed of a pressure solver's step on built-in dam-break cases.
 
 use anyhow::bail;
 use clap::Args;
@@ -27,6 +27,15 @@ pub struct BenchArgs {
     /// Run with surface tension off (the default bench includes it, as the seed does).
     #[arg(long)]
     pub no_surface_tension: bool,
+    /// Pressure solver: `muller2003` (the seed's, at a fixed step of 0.3 of its CFL bound),
+    /// `wcsph` or `dfsph` (both with the scene's adaptive step: CFL number 0.4, at most
+    /// 5 ms; DFSPH to 0.1 % average density error).
+    #[arg(long, default_value = "muller2003", value_parser = ["muller2003", "wcsph", "dfsph"])]
+    pub solver: String,
+    /// Box walls: `planes` (the seed's reflecting planes) or `particles` (Akinci et al.
+    /// 2012 boundary particles, ceil(h / s) layers).
+    #[arg(long, default_value = "planes", value_parser = ["planes", "particles"])]
+    pub walls: String,
 }
 
 /// One measured case.
@@ -34,6 +43,18 @@ pub struct BenchArgs {
 pub struct CaseResult {
     /// Case name.
     pub case: String,
+    /// Pressure solver.
+    pub solver: String,
+    /// Wall model.
+    pub walls: String,
+    /// Simulated seconds of the timed steps per wall second.
+    pub simulated_seconds_per_wall_second: f64,
+    /// Average time step of the timed steps (s).
+    pub average_time_step: f64,
+    /// Iterations per step of the density solve (DFSPH), averaged over the timed steps.
+    pub density_iterations_per_step: Option<f64>,
+    /// Iterations per step of the divergence solve (DFSPH).
+    pub divergence_iterations_per_step: Option<f64>,
     /// Particles.
     pub particles: usize,
     /// Timed steps.
@@ -72,7 +93,14 @@ pub struct StageNs {
 /// The built-in dam break with about `n` particles: a column 0.4 m wide, 0.8 m high
 /// and 1 m deep in a 1 m box, spacing chosen for `n`, support radius 2.1 x spacing
 /// (33 neighbours on the initial lattice), time step at 0.3 of the CFL bound.
-pub fn dam_break_scene(n: usize, surface_tension: bool) -> anyhow::Result<Scene> {
+/// With `solver` and `walls` as `droplet bench --solver --walls` name them; WCSPH and
+/// DFSPH take the scene's adaptive step (the first step is the fixed one).
+pub fn dam_break_scene(
+    n: usize,
+    surface_tension: bool,
+    solver: &str,
+    walls: &str,
+) -> anyhow::Result<Scene> {
     if n == 0 {
         bail!("--particles must be positive");
     }
@@ -85,6 +113,7 @@ pub fn dam_break_scene(n: usize, surface_tension: bool) -> anyhow::Result<Scene>
         "version = 1\nname = \"bench dam break {n}\"\n[simulation]\nparticle_spacing = {spacing}\nsupport_radius = {h}\n\
          time_step = {dt}\n\
          max_particles = 100000000\n[material]\nstiffness = 1000.0\nviscosity = 0.3\nsurface_tension = {sigma}\n\
+         [solver]\npressure = \"{solver}\"\n[boundary]\nwalls = \"{walls}\"\n\
          [[fluid]]\nshape = \"box\"\nmin = [-0.5, -0.5, -0.5]\nmax = [-0.1, 0.3, 0.5]\n"
     );
     Ok(Scene::from_toml_str(&text, "(bench)")?)
@@ -98,17 +127,27 @@ fn peak_rss_bytes() -> Option<f64> {
 }
 
 fn run_case(n: usize, args: &BenchArgs) -> anyhow::Result<CaseResult> {
-    let scene = dam_break_scene(n, !args.no_surface_tension)?;
+    let scene = dam_break_scene(n, !args.no_surface_tension, &args.solver, &args.walls)?;
     let mut sim = scene.build()?;
     for _ in 0..args.warmup {
         sim.step()?;
     }
     sim.reset_timings();
+    let (mut density_iterations, mut divergence_iterations) = (None::<u64>, None::<u64>);
+    let time0 = sim.time();
     let t0 = Instant::now();
     for _ in 0..args.steps {
-        sim.step()?;
+        let r = sim.step()?;
+        if let Some(s) = r.density_solve {
+            *density_iterations.get_or_insert(0) += u64::from(s.iterations);
+        }
+        if let Some(s) = r.divergence_solve {
+            *divergence_iterations.get_or_insert(0) += u64::from(s.iterations);
+        }
     }
     let wall = t0.elapsed().as_secs_f64();
+    let simulated = sim.time() - time0;
+    let per_step = |k: Option<u64>| k.map(|k| k as f64 / args.steps as f64);
     let t = sim.timings();
     let particles = sim.len();
     let per = |s: f64| s * 1e9 / (particles as f64 * args.steps as f64);
@@ -116,6 +155,12 @@ fn run_case(n: usize, args: &BenchArgs) -> anyhow::Result<CaseResult> {
     let rate = particles as f64 * args.steps as f64 / wall;
     Ok(CaseResult {
         case: format!("dam_break_{n}"),
+        solver: args.solver.clone(),
+        walls: args.walls.clone(),
+        simulated_seconds_per_wall_second: simulated / wall,
+        average_time_step: simulated / args.steps as f64,
+        density_iterations_per_step: per_step(density_iterations),
+        divergence_iterations_per_step: per_step(divergence_iterations),
         particles,
         steps: args.steps,
         threads,
@@ -144,8 +189,8 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
         for &n in &args.particles {
             if !args.json {
                 eprintln!(
-                    "bench: dam break, ~{n} particles, {} + {} steps ...",
-                    args.warmup, args.steps
+                    "bench: dam break, ~{n} particles, {} solver, {} walls, {} + {} steps ...",
+                    args.solver, args.walls, args.warmup, args.steps
                 );
             }
             out.push(run_case(n, &args)?);
@@ -157,11 +202,13 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "{:>10} {:>7} {:>14} {:>14} {:>9} {:>9} {:>9} {:>9} {:>7} {:>9} {:>9}",
+        "{:>10} {:>7} {:>14} {:>14} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>9} {:>9}",
         "particles",
         "threads",
         "p-steps/s",
         "per thread",
+        "sim s/s",
+        "iters",
         "grid ns",
         "dens ns",
         "force ns",
@@ -172,12 +219,21 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
     );
     for r in &results {
         let s = &r.ns_per_particle;
+        let iterations = match (
+            r.divergence_iterations_per_step,
+            r.density_iterations_per_step,
+        ) {
+            (Some(v), Some(d)) => format!("{v:.1}+{d:.1}"),
+            _ => "-".into(),
+        };
         println!(
-            "{:>10} {:>7} {:>14.4e} {:>14.4e} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>7.1} {:>9.1} {:>9}",
+            "{:>10} {:>7} {:>14.4e} {:>14.4e} {:>9.3} {:>9} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>7.1} {:>9.1} {:>9}",
             r.particles,
             r.threads,
             r.particle_steps_per_second,
             r.particle_steps_per_second_per_thread,
+            r.simulated_seconds_per_wall_second,
+            iterations,
             s.grid_and_sort,
             s.density,
             s.forces,

@@ -178,7 +178,14 @@ fn help_explains_every_option() {
     }
     let out = droplet().args(["bench", "--help"]).output().unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    for option in ["--threads", "--particles", "--steps", "--json"] {
+    for option in [
+        "--threads",
+        "--particles",
+        "--steps",
+        "--json",
+        "--solver",
+        "--walls",
+    ] {
         assert!(text.contains(option), "bench --help lacks {option}");
     }
 }
@@ -204,4 +211,43 @@ fn bench_reports_json() {
     assert!(case["particle_steps_per_second"].as_f64().unwrap() > 0.0);
     let neighbours = case["average_neighbours"].as_f64().unwrap();
     assert!((20.0..60.0).contains(&neighbours), "{neighbours}");
+    // The seed's solver has no iterations to report.
+    assert!(case["density_iterations_per_step"].is_null());
+    let steps = case["steps"].as_f64().unwrap();
+    let simulated = case["average_time_step"].as_f64().unwrap() * steps;
+    assert!(simulated > 0.0);
+}
+
+#[test]
+fn bench_reports_dfsph_iterations_on_particle_walls() {
+    let out = droplet()
+        .args([
+            "bench",
+            "--particles",
+            "3000",
+            "--steps",
+            "3",
+            "--warmup",
+            "1",
+            "--solver",
+            "dfsph",
+            "--walls",
+            "particles",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let case = &v[0];
+    assert_eq!(case["solver"], "dfsph");
+    assert_eq!(case["walls"], "particles");
+    // The density solve runs at least its minimum of 2 iterations, the divergence solve 1.
+    assert!(case["density_iterations_per_step"].as_f64().unwrap() >= 2.0);
+    assert!(case["divergence_iterations_per_step"].as_f64().unwrap() >= 1.0);
+    assert!(case["simulated_seconds_per_wall_second"].as_f64().unwrap() > 0.0);
 }

@@ -50,6 +50,11 @@ impl<'a> NeighbourLists<'a> {
         &c.boundary_slots[c.boundary_starts[k] as usize..c.boundary_starts[k + 1] as usize]
     }
 
+    /// The lists' chunks (for passes that keep data aligned with the lists).
+    pub(crate) fn chunks(&self) -> &'a [ChunkNeighbours] {
+        self.chunks
+    }
+
     /// Slots of the neighbours of `slot` without `slot` itself.
     #[inline]
     pub fn others(self, slot: usize) -> impl Iterator<Item = usize> + 'a {

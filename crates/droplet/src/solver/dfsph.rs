@@ -46,7 +46,7 @@ use super::{IterativeParams, SolveReport};
 use crate::Real;
 use crate::container::BoxFrame;
 use crate::kernel::CubicSpline;
-use crate::neighbours::NeighbourLists;
+use crate::neighbours::{CHUNK as LIST_CHUNK, ChunkNeighbours, NeighbourLists};
 use glam::Vec3A;
 use rayon::prelude::*;
 
@@ -75,6 +75,55 @@ pub struct DfsphScratch {
     pub v_star: Vec<Vec3A>,
     /// Relative error of each particle in the current iteration.
     pub residual: Vec<Real>,
+    /// Kernel gradients of the step's neighbour pairs.
+    pub gradients: PairGradients,
+}
+
+/// The kernel gradients of the step's neighbour pairs, aligned with the density pass's
+/// lists (one vector per list chunk): $\nabla W_{ij}$ for fluid pairs and
+/// $g_b = \rho_0 V_b \nabla W_{ib}$ for boundary particles. [`compute_alpha`] fills them;
+/// the solves' two neighbour passes per iteration read them instead of evaluating the
+/// kernel (a square root and a branch per pair).
+#[derive(Clone, Debug, Default)]
+pub struct PairGradients {
+    fluid: Vec<Vec<Vec3A>>,
+    boundary: Vec<Vec<Vec3A>>,
+}
+
+impl PairGradients {
+    /// Fluid neighbours of `slot` with their gradients.
+    #[inline(always)]
+    fn fluid<'g>(&'g self, lists: &'g [ChunkNeighbours], slot: usize) -> (&'g [u32], &'g [Vec3A]) {
+        let (c, k) = (slot / LIST_CHUNK, slot % LIST_CHUNK);
+        let l = &lists[c];
+        let r = l.starts[k] as usize..l.starts[k + 1] as usize;
+        (&l.slots[r.clone()], &self.fluid[c][r])
+    }
+
+    /// Boundary particles near `slot` with their $g_b$ (empty without boundary particles).
+    #[inline(always)]
+    fn boundary<'g>(
+        &'g self,
+        lists: &'g [ChunkNeighbours],
+        slot: usize,
+    ) -> (&'g [u32], &'g [Vec3A]) {
+        let (c, k) = (slot / LIST_CHUNK, slot % LIST_CHUNK);
+        let l = &lists[c];
+        if l.boundary_starts.is_empty() {
+            return (&[], &[]);
+        }
+        let r = l.boundary_starts[k] as usize..l.boundary_starts[k + 1] as usize;
+        (&l.boundary_slots[r.clone()], &self.boundary[c][r])
+    }
+
+    fn heap_bytes(&self) -> usize {
+        16 * self
+            .fluid
+            .iter()
+            .chain(&self.boundary)
+            .map(Vec::capacity)
+            .sum::<usize>()
+    }
 }
 
 impl DfsphScratch {
@@ -108,6 +157,7 @@ impl DfsphScratch {
             + self.excess.capacity()
             + self.residual.capacity())
             + 16 * (self.v_star.capacity() + self.accel.capacity())
+            + self.gradients.heap_bytes()
     }
 }
 
@@ -146,9 +196,15 @@ impl DfsphInput<'_> {
     /// within the support radius (as a half space) with its density gradient
     /// $g = \rho_0 A(d)\,n$ (what a half space of boundary particles would contribute as
     /// $\sum_b \Psi_b \nabla W_{ib}$) and the wall velocity `w`; then each boundary
-    /// particle with $g = \Psi_k \nabla W_{ik}$ and its velocity.
+    /// particle with $g = \Psi_k \nabla W_{ik}$ (from `gradients`) and its velocity.
     #[inline]
-    fn for_each_wall(&self, i: usize, x: Vec3A, mut f: impl FnMut(Vec3A, Vec3A)) {
+    fn for_each_wall(
+        &self,
+        gradients: &PairGradients,
+        i: usize,
+        x: Vec3A,
+        mut f: impl FnMut(Vec3A, Vec3A),
+    ) {
         let h = self.kernel.support_radius();
         if self.wall_half_spaces {
             self.walls.for_each_near_wall(x, h, |d, n, w| {
@@ -156,12 +212,10 @@ impl DfsphInput<'_> {
             });
         }
         if let Some(b) = self.boundary {
-            let (xb, vb, volume) = (b.positions(), b.velocities(), b.volumes());
-            for &k in self.neighbours.boundary_of(i) {
-                let k = k as usize;
-                let x_ik = x - xb[k];
-                let g = self.grad(x_ik);
-                f(g * (self.rest_density * volume[k]), vb[k]);
+            let vb = b.velocities();
+            let (slots, g) = gradients.boundary(self.neighbours.chunks(), i);
+            for (&k, &g) in slots.iter().zip(g) {
+                f(g, vb[k as usize]);
             }
         }
     }
@@ -171,29 +225,59 @@ impl DfsphInput<'_> {
 /// $\alpha_i$): `alpha[i]` $= 1 / (|\sum_j m_j \nabla W_{ij} + \sum_b g_b|^2 + \sum_j |m_j \nabla W_{ij}|^2)$,
 /// zero where the denominator is tiny (an isolated particle).
 pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
-    scratch.resize(input.x.len());
+    let n = input.x.len();
+    scratch.resize(n);
+    let lists = input.neighbours.chunks();
+    let PairGradients { fluid, boundary } = &mut scratch.gradients;
+    fluid.resize_with(lists.len(), Vec::new);
+    boundary.resize_with(lists.len(), Vec::new);
+    // The pair gradients, chunk by chunk of the lists.
+    (&mut fluid[..], &mut boundary[..], lists)
+        .into_par_iter()
+        .enumerate()
+        .for_each(|(c, (gf, gb, l))| {
+            gf.clear();
+            gb.clear();
+            let first = c * LIST_CHUNK;
+            for k in 0..(n - first).min(LIST_CHUNK) {
+                let x_i = input.x[first + k];
+                let r = l.starts[k] as usize..l.starts[k + 1] as usize;
+                gf.extend(
+                    l.slots[r]
+                        .iter()
+                        .map(|&j| input.grad(x_i - input.x[j as usize])),
+                );
+                if let (Some(b), false) = (input.boundary, l.boundary_starts.is_empty()) {
+                    let (xb, volume) = (b.positions(), b.volumes());
+                    let r = l.boundary_starts[k] as usize..l.boundary_starts[k + 1] as usize;
+                    gb.extend(l.boundary_slots[r].iter().map(|&kb| {
+                        let kb = kb as usize;
+                        input.grad(x_i - xb[kb]) * (input.rest_density * volume[kb])
+                    }));
+                }
+            }
+        });
+    let gradients = &scratch.gradients;
+    // A particle with (almost) no neighbours would get a huge factor; like SPlisHSPlasH we
+    // leave it uncorrected below a small fraction of the value for a full neighbourhood,
+    // m^2 |grad W|^2 at r = h/2 times 10.
+    let r = 0.5 * input.kernel.support_radius();
+    let reference = 10.0 * (input.mass * input.grad(Vec3A::new(r, 0.0, 0.0)).x).powi(2);
     scratch
         .alpha
         .par_iter_mut()
         .enumerate()
         .with_min_len(CHUNK)
         .for_each(|(i, alpha)| {
-            let x_i = input.x[i];
             let mut sum_grad = Vec3A::ZERO;
             let mut sum_sq = 0.0;
-            for &j in input.neighbours.of(i) {
-                let x_ij = x_i - input.x[j as usize];
-                let g = input.grad(x_ij) * input.mass;
+            for &g in gradients.fluid(lists, i).1 {
+                let g = g * input.mass;
                 sum_grad += g;
                 sum_sq += g.length_squared();
             }
-            input.for_each_wall(i, x_i, |g, _| sum_grad += g);
+            input.for_each_wall(gradients, i, input.x[i], |g, _| sum_grad += g);
             let denominator = sum_grad.length_squared() + sum_sq;
-            // A particle with (almost) no neighbours would get a huge factor; like
-            // SPlisHSPlasH we leave it uncorrected below a small fraction of the value for a
-            // full neighbourhood, m^2 |grad W|^2 at r = h/2 times 10.
-            let r = 0.5 * input.kernel.support_radius();
-            let reference = 10.0 * (input.mass * input.grad(Vec3A::new(r, 0.0, 0.0)).x).powi(2);
             *alpha = if denominator > 1e-3 * reference {
                 1.0 / denominator
             } else {
@@ -214,22 +298,26 @@ pub fn deterministic_mean(n: usize, f: impl Fn(usize) -> f64 + Sync) -> f64 {
 /// The pressure acceleration of `q` $= p/\rho^2$ (BK17 eqs. 9 and 15 with $\kappa/\rho = p/\rho^2$):
 /// $a_i = -\sum_j m_j (q_i + q_j) \nabla W_{ij} - q_i \sum_b g_b$; the solids push with
 /// the fluid particle's own pressure (mirrored, Akinci et al. 2012).
-fn pressure_accelerations(input: &DfsphInput, q: &[Real], accel: &mut [Vec3A]) {
+fn pressure_accelerations(
+    input: &DfsphInput,
+    gradients: &PairGradients,
+    q: &[Real],
+    accel: &mut [Vec3A],
+) {
+    let lists = input.neighbours.chunks();
     accel
         .par_iter_mut()
         .enumerate()
         .with_min_len(CHUNK)
         .for_each(|(i, a_i)| {
-            let x_i = input.x[i];
             let q_i = q[i];
             let mut a = Vec3A::ZERO;
-            for &j in input.neighbours.of(i) {
-                let j = j as usize;
-                let x_ij = x_i - input.x[j];
-                a -= input.grad(x_ij) * (input.mass * (q_i + q[j]));
+            let (slots, g) = gradients.fluid(lists, i);
+            for (&j, &g) in slots.iter().zip(g) {
+                a -= g * (input.mass * (q_i + q[j as usize]));
             }
             if q_i != 0.0 {
-                input.for_each_wall(i, x_i, |g, _| a -= g * q_i);
+                input.for_each_wall(gradients, i, input.x[i], |g, _| a -= g * q_i);
             }
             *a_i = a;
         });
@@ -239,19 +327,23 @@ fn pressure_accelerations(input: &DfsphInput, q: &[Real], accel: &mut [Vec3A]) {
 /// (BK17 eq. 8). With `v` the pressure accelerations instead of velocities, it is the
 /// rate at which they change the density rate.
 #[inline]
-fn density_rate(input: &DfsphInput, v: &[Vec3A], i: usize, solids_move: bool) -> Real {
-    let x_i = input.x[i];
+fn density_rate(
+    input: &DfsphInput,
+    gradients: &PairGradients,
+    v: &[Vec3A],
+    i: usize,
+    solids_move: bool,
+) -> Real {
     let v_i = v[i];
     let mut rate = 0.0;
-    for &j in input.neighbours.of(i) {
-        let j = j as usize;
-        let x_ij = x_i - input.x[j];
-        rate += input.mass * (v_i - v[j]).dot(input.grad(x_ij));
+    let (slots, g) = gradients.fluid(input.neighbours.chunks(), i);
+    for (&j, &g) in slots.iter().zip(g) {
+        rate += input.mass * (v_i - v[j as usize]).dot(g);
     }
     if solids_move {
-        input.for_each_wall(i, x_i, |g, w| rate += (v_i - w).dot(g));
+        input.for_each_wall(gradients, i, input.x[i], |g, w| rate += (v_i - w).dot(g));
     } else {
-        input.for_each_wall(i, x_i, |g, _| rate += v_i.dot(g));
+        input.for_each_wall(gradients, i, input.x[i], |g, _| rate += v_i.dot(g));
     }
     rate
 }
@@ -283,6 +375,7 @@ fn jacobi_solve(
     input: &DfsphInput,
     dt: Real,
     (tolerance, min_iterations, max_iterations): (Real, u32, u32),
+    gradients: &PairGradients,
     excess: &[Real],
     q: &mut [Real],
     alpha: &[Real],
@@ -296,14 +389,14 @@ fn jacobi_solve(
     let dt2 = dt * dt;
     warm_start(excess, q);
     loop {
-        pressure_accelerations(input, q, accel);
+        pressure_accelerations(input, gradients, q, accel);
         let a: &[Vec3A] = accel;
         (&mut q[..], &mut residual[..])
             .into_par_iter()
             .enumerate()
             .with_min_len(CHUNK)
             .for_each(|(i, (q_i, res))| {
-                let predicted = excess[i] + dt2 * density_rate(input, a, i, false);
+                let predicted = excess[i] + dt2 * density_rate(input, gradients, a, i, false);
                 *res = predicted.max(0.0) / rho_0;
                 *q_i = (*q_i + JACOBI_RELAXATION * predicted * alpha[i] / dt2).max(0.0);
             });
@@ -318,7 +411,7 @@ fn jacobi_solve(
             break;
         }
     }
-    pressure_accelerations(input, q, accel);
+    pressure_accelerations(input, gradients, q, accel);
     v.par_iter_mut()
         .zip(accel.par_iter())
         .with_min_len(CHUNK)
@@ -338,6 +431,7 @@ fn warm_start(excess: &[Real], q: &mut [Real]) {
 /// Sets `excess[i] = f(i, rate_i)` with the density rate of `v` (fluid and moving solids).
 fn set_excess(
     input: &DfsphInput,
+    gradients: &PairGradients,
     v: &[Vec3A],
     excess: &mut [Real],
     f: impl Fn(usize, Real) -> Real + Sync,
@@ -346,7 +440,7 @@ fn set_excess(
         .par_iter_mut()
         .enumerate()
         .with_min_len(CHUNK)
-        .for_each(|(i, e)| *e = f(i, density_rate(input, v, i, true)));
+        .for_each(|(i, e)| *e = f(i, density_rate(input, gradients, v, i, true)));
 }
 
 /// Divergence solve (BK17 algorithm 2): makes $D\rho/Dt \le 0$ up to the tolerance (the
@@ -358,14 +452,20 @@ pub fn divergence_solve(
     v: &mut [Vec3A],
     scratch: &mut DfsphScratch,
 ) -> SolveReport {
-    set_excess(input, v, &mut scratch.excess, |i, rate| {
-        let count = input.neighbours.of(i).len() + input.neighbours.boundary_of(i).len();
-        if count < MIN_DIVERGENCE_NEIGHBOURS {
-            0.0
-        } else {
-            dt * rate.max(0.0)
-        }
-    });
+    set_excess(
+        input,
+        &scratch.gradients,
+        v,
+        &mut scratch.excess,
+        |i, rate| {
+            let count = input.neighbours.of(i).len() + input.neighbours.boundary_of(i).len();
+            if count < MIN_DIVERGENCE_NEIGHBOURS {
+                0.0
+            } else {
+                dt * rate.max(0.0)
+            }
+        },
+    );
     let limits = (params.divergence_tolerance, 1, params.max_iterations);
     let DfsphScratch {
         alpha,
@@ -373,12 +473,14 @@ pub fn divergence_solve(
         accel,
         excess,
         residual,
+        gradients,
         ..
     } = scratch;
     jacobi_solve(
         input,
         dt,
         limits,
+        gradients,
         excess,
         pressure_rho2_v,
         alpha,
@@ -398,9 +500,13 @@ pub fn density_solve(
     dt: Real,
     scratch: &mut DfsphScratch,
 ) -> SolveReport {
-    set_excess(input, &scratch.v_star, &mut scratch.excess, |i, rate| {
-        input.density[i] + dt * rate - input.rest_density
-    });
+    set_excess(
+        input,
+        &scratch.gradients,
+        &scratch.v_star,
+        &mut scratch.excess,
+        |i, rate| input.density[i] + dt * rate - input.rest_density,
+    );
     let limits = (
         params.density_tolerance,
         params.min_iterations,
@@ -413,12 +519,14 @@ pub fn density_solve(
         excess,
         residual,
         v_star,
+        gradients,
         ..
     } = scratch;
     jacobi_solve(
         input,
         dt,
         limits,
+        gradients,
         excess,
         pressure_rho2,
         alpha,
@@ -518,6 +626,8 @@ mod tests {
         let a = glam::Mat3A::from_cols_array(&[0.3, -0.1, 0.2, 0.05, -0.4, 0.1, 0.0, 0.2, 0.25]);
         let v: Vec<Vec3A> = input.x.iter().map(|&x| a * x).collect();
         let density_at = |dt: Real, i: usize| advected_density(&input, &v, dt, i);
+        let mut scratch = DfsphScratch::default();
+        compute_alpha(&input, &mut scratch); // caches the pair gradients
         // Central differences over 5 ms (displacements of ~0.1 mm, well above the f32
         // rounding of the positions); the tolerance is 0.1 % of rho_0 |A|, the rate's scale.
         let dt = 5e-3;
@@ -525,7 +635,7 @@ mod tests {
             * a.to_cols_array().iter().map(|c| c * c).sum::<Real>().sqrt())
             as f64;
         for i in (0..input.x.len()).step_by(37) {
-            let rate = density_rate(&input, &v, i, true) as f64;
+            let rate = density_rate(&input, &scratch.gradients, &v, i, true) as f64;
             let fd = (density_at(dt, i) - density_at(-dt, i)) / (2.0 * dt as f64);
             assert!(
                 (rate - fd).abs() <= 1e-3 * scale,
