@@ -190,8 +190,8 @@ fn help_explains_every_option() {
     }
 }
 
-#[test]
-fn bench_reports_json() {
+/// `droplet bench` on 3,000 particles for 1 + 3 steps with `extra` options, its JSON.
+fn bench_json(extra: &[&str]) -> serde_json::Value {
     let out = droplet()
         .args([
             "bench",
@@ -203,10 +203,20 @@ fn bench_reports_json() {
             "1",
             "--json",
         ])
+        .args(extra)
         .output()
         .unwrap();
-    assert!(out.status.success());
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn bench_reports_json() {
+    let v = bench_json(&[]);
     let case = &v[0];
     assert!(case["particle_steps_per_second"].as_f64().unwrap() > 0.0);
     let neighbours = case["average_neighbours"].as_f64().unwrap();
@@ -220,29 +230,7 @@ fn bench_reports_json() {
 
 #[test]
 fn bench_reports_dfsph_iterations_on_particle_walls() {
-    let out = droplet()
-        .args([
-            "bench",
-            "--particles",
-            "3000",
-            "--steps",
-            "3",
-            "--warmup",
-            "1",
-            "--solver",
-            "dfsph",
-            "--walls",
-            "particles",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = bench_json(&["--solver", "dfsph", "--walls", "particles"]);
     let case = &v[0];
     assert_eq!(case["solver"], "dfsph");
     assert_eq!(case["walls"], "particles");

@@ -467,27 +467,7 @@ pub fn divergence_solve(
         },
     );
     let limits = (params.divergence_tolerance, 1, params.max_iterations);
-    let DfsphScratch {
-        alpha,
-        pressure_rho2_v,
-        accel,
-        excess,
-        residual,
-        gradients,
-        ..
-    } = scratch;
-    jacobi_solve(
-        input,
-        dt,
-        limits,
-        gradients,
-        excess,
-        pressure_rho2_v,
-        alpha,
-        accel,
-        residual,
-        v,
-    )
+    solve(input, dt, limits, scratch, Some(v))
 }
 
 /// Constant-density solve (BK17 algorithm 3) on the predicted velocities `v_star`:
@@ -512,27 +492,34 @@ pub fn density_solve(
         params.min_iterations,
         params.max_iterations,
     );
+    solve(input, dt, limits, scratch, None)
+}
+
+/// Runs [`jacobi_solve`] on the scratch's excess: the divergence solve's pressure and
+/// `v` if given, else the density solve's pressure and `v_star`.
+fn solve(
+    input: &DfsphInput,
+    dt: Real,
+    limits: (Real, u32, u32),
+    scratch: &mut DfsphScratch,
+    v: Option<&mut [Vec3A]>,
+) -> SolveReport {
     let DfsphScratch {
         alpha,
         pressure_rho2,
+        pressure_rho2_v,
         accel,
         excess,
-        residual,
         v_star,
+        residual,
         gradients,
-        ..
     } = scratch;
+    let (q, v) = match v {
+        Some(v) => (pressure_rho2_v, v),
+        None => (pressure_rho2, &mut v_star[..]),
+    };
     jacobi_solve(
-        input,
-        dt,
-        limits,
-        gradients,
-        excess,
-        pressure_rho2,
-        alpha,
-        accel,
-        residual,
-        v_star,
+        input, dt, limits, gradients, excess, q, alpha, accel, residual, v,
     )
 }
 
