@@ -24,8 +24,8 @@
 //! spacings after 0.75 s at mu = 10 Pa s; r.m.s. speed 0.06-0.16 m/s, up to 8 % density
 //! loss); with the spiky gradient on the poly6 density the pairs went but the mismatch left
 //! the next step's compression at twice the solve's prediction at 5 ms steps, and the
-//! inviscid layer kept 0.25 m/s; with the cubic spline (peak at $h/3$) 0.14, 0.013 and
-//! 0.0034 m/s at mu = 0, 1, 10 Pa s.
+//! inviscid layer kept 0.25 m/s; with the cubic spline (peak at $h/3$) 0.138, 0.0125 and
+//! 0.0035 m/s at mu = 0, 1, 10 Pa s (SPlisHSPlasH 2.19: 0.135, 0.0077, 0.0026).
 //!
 //! Walls: each plane of the box acts as a half space of fluid at rest density: it adds
 //! $\rho_0\Phi(d)$ to the density (in the shared density pass), and $g = \rho_0 A(d)\,n$
