@@ -17,14 +17,19 @@ fn metric(case: &str, solver: PressureSolver, name: &str) -> f64 {
 }
 
 #[test]
-fn dfsph_keeps_a_resting_column_at_its_density_tolerance() {
-    // Target (validation-data.md): the solver's tolerance, 0.1 % average compression.
-    let e = metric(
+fn dfsph_keeps_a_resting_column_at_its_density_tolerance_and_hydrostatic_pressure() {
+    // Targets (validation-data.md): the solver's tolerance, 0.1 % average compression, and
+    // the pressure in the frames against rho_0 g d within the case's 15 % (1.08 at this
+    // resolution; the first DFSPH wrote a per-step correction with a slope of 0.05).
+    let r = run_case(
         "hydrostatic",
         PressureSolver::Dfsph,
-        "average density error",
-    );
-    assert!(e <= 1e-3, "DFSPH average density error {e}");
+        Resolution::Quick,
+        WallModel::Particles,
+    )
+    .expect("known case");
+    assert!(r.failure.is_none(), "{:?}", r.failure);
+    assert!(r.passed(), "{:?}", r.metrics);
 }
 
 #[test]

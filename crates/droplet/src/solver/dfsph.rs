@@ -669,4 +669,116 @@ mod tests {
             "momentum {total} of {scale}"
         );
     }
+
+    #[test]
+    fn alpha_counts_the_boundary_particles() {
+        // Water on particle walls in a 0.2 m box: the diagonal includes Psi_b grad W_ib of
+        // every boundary particle in reach (Akinci et al. 2012), by brute force.
+        let text = "version = 1\n[simulation]\nparticle_spacing = 0.02\ntime_step = 0.002\n\
+                    [solver]\npressure = \"dfsph\"\nadaptive_time_step = false\n\
+                    [boundary]\nwalls = \"particles\"\n[container]\nsize = 0.2\n\
+                    [[fluid]]\nshape = \"box\"\nmin = [-0.1, -0.1, -0.1]\nmax = [0.1, -0.02, 0.1]\n";
+        let mut sim = Scene::from_toml_str(text, "tank").unwrap().build().unwrap();
+        sim.sort_particles();
+        sim.compute_densities();
+        let b = sim.boundary().unwrap();
+        let input = DfsphInput {
+            wall_half_spaces: false,
+            boundary: Some(b),
+            ..input(&sim)
+        };
+        let mut scratch = DfsphScratch::default();
+        compute_alpha(&input, &mut scratch);
+        let mut near_walls = 0;
+        for i in 0..input.x.len() {
+            let (mut sum, sq) = brute_gradients(&input, i);
+            let mut solid = Vec3A::ZERO;
+            for (k, &xb) in b.positions().iter().enumerate() {
+                solid += input.grad(input.x[i] - xb) * (input.rest_density * b.volumes()[k]);
+            }
+            near_walls += usize::from(solid.length() > 0.0);
+            sum += solid;
+            let expected = 1.0 / (sum.length_squared() + sq);
+            let got = scratch.alpha[i];
+            assert!(
+                (got - expected).abs() <= 1e-4 * expected,
+                "particle {i}: alpha {got} vs {expected}"
+            );
+        }
+        assert!(
+            near_walls > input.x.len() / 2,
+            "{near_walls} particles near walls"
+        );
+    }
+
+    #[test]
+    fn one_divergence_solve_removes_the_compression_rate_and_conserves_momentum() {
+        // A converging flow v = -0.5 x (every particle compressed at D rho/Dt = 1.5 rho_0
+        // 1/s): after the solve the average remaining rate times dt is within the
+        // tolerance for the particles the solve includes (20 neighbours or more).
+        let sim = compressed_block();
+        let input = input(&sim);
+        let n = input.x.len();
+        let mut scratch = DfsphScratch::default();
+        compute_alpha(&input, &mut scratch);
+        let mut v: Vec<Vec3A> = input.x.iter().map(|&x| -0.5 * x).collect();
+        let before: Vec3A = v.iter().copied().sum();
+        let params = IterativeParams::default();
+        let dt = sim.params.time_step;
+        let report = divergence_solve(&input, &params, dt, &mut v, &mut scratch);
+        assert!(report.converged, "{report:?}");
+        let included: Vec<usize> = (0..n)
+            .filter(|&i| input.neighbours.of(i).len() >= MIN_DIVERGENCE_NEIGHBOURS)
+            .collect();
+        let remaining = included
+            .iter()
+            .map(|&i| {
+                (dt * density_rate(&input, &scratch.gradients, &v, i, true)).max(0.0) as f64
+                    / input.rest_density as f64
+            })
+            .sum::<f64>()
+            / n as f64;
+        let initial = 1.5 * dt as f64;
+        eprintln!(
+            "divergence solve: compression rate x dt {initial:.4} -> {remaining:.6} in {} iterations",
+            report.iterations
+        );
+        assert!(
+            remaining <= 1.1 * params.divergence_tolerance as f64,
+            "{remaining}"
+        );
+        // At least the 6^3 particles inside the block's surface layer take part.
+        assert!(included.len() >= 216, "{} included", included.len());
+        let after: Vec3A = v.iter().copied().sum();
+        let scale: f32 = v.iter().map(|v| v.length()).sum();
+        assert!(
+            (after - before).length() <= 1e-5 * scale,
+            "momentum {before} -> {after}"
+        );
+    }
+
+    #[test]
+    fn the_warm_start_shortens_the_next_solve_of_the_same_state() {
+        // The compressed block solved once from zero pressure, then the same state again
+        // starting from WARM_START times that pressure (what the next step of a resting
+        // fluid sees): fewer iterations to the same tolerance.
+        let sim = compressed_block();
+        let input = input(&sim);
+        let n = input.x.len();
+        let mut scratch = DfsphScratch::default();
+        compute_alpha(&input, &mut scratch);
+        let params = IterativeParams::default();
+        let dt = sim.params.time_step;
+        scratch.v_star = vec![Vec3A::ZERO; n];
+        let cold = density_solve(&input, &params, dt, &mut scratch);
+        assert!(scratch.pressure_rho2.iter().any(|&q| q > 0.0));
+        scratch.v_star = vec![Vec3A::ZERO; n];
+        let warm = density_solve(&input, &params, dt, &mut scratch);
+        eprintln!(
+            "density solve: {} iterations cold, {} warm",
+            cold.iterations, warm.iterations
+        );
+        assert!(cold.converged && warm.converged, "{cold:?} {warm:?}");
+        assert!(warm.iterations < cold.iterations, "{cold:?} {warm:?}");
+    }
 }
