@@ -284,21 +284,6 @@ impl Spiky {
     pub fn gradient(&self, x: Vec3A, r: Real) -> Vec3A {
         x * self.gradient_factor(r)
     }
-
-    /// Support radius (m).
-    pub fn support_radius(&self) -> Real {
-        self.h
-    }
-
-    /// Integral of $W$ over a plane at distance `d` (1/m), as [`Poly6::plane_integral`]:
-    /// $A(d) = 2\pi\int_d^h W(r)\,r\,dr = \frac{30}{h^6}\left(\frac{h\,u^4}{4} - \frac{u^5}{5}\right)$
-    /// with $u = h - d$; also the magnitude of $\int_{z > d} \nabla W\,dV$.
-    pub fn plane_integral(&self, d: Real) -> Real {
-        let h = self.h;
-        let u = (h - d.max(0.0)).max(0.0);
-        let u4 = u * u * u * u;
-        30.0 / h.powi(6) * (0.25 * h * u4 - 0.2 * u4 * u)
-    }
 }
 
 /// The viscosity kernel, eq. (22):
@@ -480,9 +465,6 @@ mod tests {
             Some(&|d| cubic.half_space_integral(d)),
             &ds,
         );
-        // The spiky plane integral alone (no half-space use).
-        let spiky = Spiky::new(H);
-        check_wall_integrals(|r| spiky.value(r), |d| spiky.plane_integral(d), None, &ds);
     }
 
     #[test]
