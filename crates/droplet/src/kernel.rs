@@ -405,12 +405,12 @@ mod tests {
         }
     }
 
-    /// A kernel's plane integral $A(d)$ (and, if given, its half-space integral
-    /// $\Phi(d)$) against midpoint quadrature in cylindrical shells, at distances `ds`.
+    /// A kernel's plane integral $A(d)$ and half-space integral $\Phi(d)$ against midpoint
+    /// quadrature in cylindrical shells, at distances `ds`.
     fn check_wall_integrals(
         value: impl Fn(Real) -> Real,
         plane_integral: impl Fn(Real) -> Real,
-        half_space_integral: Option<&dyn Fn(Real) -> Real>,
+        half_space_integral: impl Fn(Real) -> Real,
         ds: &[Real],
     ) {
         let n = 400;
@@ -425,6 +425,8 @@ mod tests {
                 })
                 .sum()
         };
+        assert!((half_space_integral(0.0) - 0.5).abs() < 1e-5);
+        assert!(half_space_integral(H).abs() < 1e-7);
         for &d in ds {
             let a = plane(d as f64);
             let a_exact = plane_integral(d) as f64;
@@ -432,19 +434,15 @@ mod tests {
                 (a - a_exact).abs() < 1e-3 * plane_integral(0.0) as f64,
                 "plane {d}: {a} vs {a_exact}"
             );
-            if let Some(half) = half_space_integral {
-                assert!((half(0.0) - 0.5).abs() < 1e-5);
-                assert!(half(H).abs() < 1e-7);
-                let dz = (H - d) as f64 / n as f64;
-                let phi: f64 = (0..n)
-                    .map(|k| plane(d as f64 + (k as f64 + 0.5) * dz) * dz)
-                    .sum();
-                let phi_exact = half(d) as f64;
-                assert!(
-                    (phi - phi_exact).abs() < 1e-3,
-                    "half space {d}: {phi} vs {phi_exact}"
-                );
-            }
+            let dz = (H - d) as f64 / n as f64;
+            let phi: f64 = (0..n)
+                .map(|k| plane(d as f64 + (k as f64 + 0.5) * dz) * dz)
+                .sum();
+            let phi_exact = half_space_integral(d) as f64;
+            assert!(
+                (phi - phi_exact).abs() < 1e-3,
+                "half space {d}: {phi} vs {phi_exact}"
+            );
         }
     }
 
@@ -455,14 +453,14 @@ mod tests {
         check_wall_integrals(
             |r| poly6.value_r2(r * r),
             |d| poly6.plane_integral(d),
-            Some(&|d| poly6.half_space_integral(d)),
+            |d| poly6.half_space_integral(d),
             &ds,
         );
         let cubic = CubicSpline::new(H);
         check_wall_integrals(
             |r| cubic.value(r),
             |d| cubic.plane_integral(d),
-            Some(&|d| cubic.half_space_integral(d)),
+            |d| cubic.half_space_integral(d),
             &ds,
         );
     }
