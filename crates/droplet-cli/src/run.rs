@@ -384,12 +384,16 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
                     cfl_steps += 1;
                     if !warned_cfl {
                         warned_cfl = true;
+                        let advice = if adaptive {
+                            "the adaptive step is chosen from the speeds at the start of a step, and \
+                             the flow sped up within it; lower solver.cfl_number or solver.max_time_step"
+                        } else {
+                            "lower simulation.time_step or material.stiffness"
+                        };
                         progress.println(&format!(
-                            "warning: step {k}: time_step {} s exceeds the CFL bound {:.3e} s at max speed {:.3} m/s \
-                             (lower simulation.time_step or material.stiffness)",
-                            file.simulation.time_step,
-                            r.cfl_time_step,
-                            r.max_speed
+                            "warning: step {k}: the time step {:.3e} s exceeds the CFL bound {:.3e} s at max speed {:.3} m/s \
+                             ({advice}); the count is in summary.json",
+                            r.time_step, r.cfl_time_step, r.max_speed
                         ));
                     }
                 }

@@ -962,6 +962,7 @@ impl Scene {
             .unwrap_or_else(|| crate::kernel::lattice_mass_for(density_kernel, rho_0, spacing, h));
         Params {
             support_radius: h,
+            particle_spacing: spacing,
             time_step: f.simulation.time_step,
             particle_mass: mass,
             rest_density: rho_0,

@@ -64,6 +64,9 @@ pub enum GravityMode {
 pub struct Params {
     /// Kernel support radius `h` (m). Default 0.04.
     pub support_radius: Real,
+    /// Particle spacing `s` (m), the particle diameter of DFSPH's time step rule.
+    /// Default 0.02.
+    pub particle_spacing: Real,
     /// Time step (s). Default 5e-4.
     pub time_step: Real,
     /// Mass of every particle (kg). Default: the rest density times the spacing cubed.
@@ -112,6 +115,7 @@ impl Default for Params {
         let support_radius = 0.04;
         Self {
             support_radius,
+            particle_spacing: 0.5 * support_radius,
             time_step: 5e-4,
             particle_mass: 1000.0 * 0.02f32.powi(3),
             rest_density: 1000.0,
@@ -144,12 +148,28 @@ impl Params {
         }
     }
 
-    /// Largest stable time step for the current maximum speed: the CFL bound
-    /// $\Delta t \le \lambda\,h / (c + v_{max})$ with $\lambda$ = 0.4 (Monaghan's factor) or
-    /// the adaptive step's Courant number. Infinite for DFSPH at rest.
+    /// Largest stable time step for the current maximum speed, with $\lambda$ = 0.4 or the
+    /// adaptive step's Courant number: the CFL bound $\Delta t \le \lambda\,h / (c + v_{max})$
+    /// (Monaghan's) for the compressible solvers; for DFSPH, which has no speed of sound,
+    /// BK17's $\Delta t \le \lambda\,d / v_{max}$ with the particle diameter $d$ = the
+    /// spacing, so that no particle moves more than $\lambda$ spacings in a step (infinite
+    /// at rest). The second is half the first at $h = 2s$: with $h$ in its place DFSPH's
+    /// linear density prediction let particles hitting a wall 25 % into compression
+    /// (docs/method.md, "Time step").
     pub fn cfl_time_step(&self, max_speed: Real) -> Real {
         let lambda = self.adaptive_time_step.map_or(0.4, |a| a.cfl_number);
-        lambda * self.support_radius / (self.effective_sound_speed() + max_speed)
+        match self.pressure_solver {
+            PressureSolver::Dfsph => lambda * self.particle_spacing / max_speed,
+            _ => lambda * self.support_radius / (self.effective_sound_speed() + max_speed),
+        }
+    }
+
+    /// The CFL bound as a formula, for messages.
+    pub fn cfl_rule(&self) -> &'static str {
+        match self.pressure_solver {
+            PressureSolver::Dfsph => "cfl_number d / v_max (d = particle spacing)",
+            _ => "cfl_number h / (c + v_max)",
+        }
     }
 }
 
@@ -588,17 +608,24 @@ impl Simulation {
         result
     }
 
-    /// The adaptive time step, if enabled: the CFL bound $\lambda h / (c + v_{max})$ and
+    /// The adaptive time step, if enabled: the CFL bound ([`Params::cfl_time_step`]) and
     /// the force bound $0.25\sqrt{h / a_{max}}$ (Monaghan 1992) with the current speeds and
-    /// the last step's accelerations, clamped to the configured range.
+    /// the last step's accelerations, clamped to the configured range. DFSPH bounds the
+    /// speed the step will reach, $|v + \Delta t\,a|$ with the last step's $a$ and
+    /// $\Delta t$ (as BK17's implementation in SPlisHSPlasH does): a falling or impacting
+    /// particle's speed grows within the step.
     fn adapt_time_step(&mut self) {
         if let Some(a) = self.params.adaptive_time_step {
             let p = &self.particles;
-            let v_max =
-                p.v.par_iter()
-                    .with_min_len(4 * CHUNK)
-                    .map(|v| v.length())
-                    .reduce(|| 0.0, Real::max);
+            let dt = match self.params.pressure_solver {
+                PressureSolver::Dfsph => self.params.time_step,
+                _ => 0.0,
+            };
+            let v_max = (&p.v, &p.acceleration)
+                .into_par_iter()
+                .with_min_len(4 * CHUNK)
+                .map(|(v, a)| (*v + dt * *a).length())
+                .reduce(|| 0.0, Real::max);
             let a_max = self.max_acceleration;
             let h = self.params.support_radius;
             let force_bound = if a_max > 0.0 {
@@ -988,8 +1015,9 @@ impl Simulation {
         let cause = |runaway: bool| {
             if report.cfl_exceeded || !report.max_speed.is_finite() {
                 format!(
-                    "the time step {dt:.3e} s is above the CFL bound 0.4 h / (c + v_max) = \
+                    "the time step {dt:.3e} s is above the CFL bound {} = \
                      {:.3e} s (speed of sound c = {:.3} m/s); lower time_step, stiffness or sound_speed",
+                    self.params.cfl_rule(),
                     self.params.cfl_time_step(if report.max_speed.is_finite() {
                         report.max_speed
                     } else {
@@ -1500,5 +1528,18 @@ mod tests {
             ..Params::default()
         };
         assert!((p.cfl_time_step(10.0) - 0.4 * 0.1 / 20.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn dfsph_bounds_the_step_by_a_share_of_the_particle_spacing() {
+        let p = Params {
+            support_radius: 0.1,
+            particle_spacing: 0.05,
+            pressure_solver: PressureSolver::Dfsph,
+            ..Params::default()
+        };
+        // At the bound a particle at the largest speed moves 0.4 spacings.
+        assert!((p.cfl_time_step(2.0) * 2.0 - 0.4 * 0.05).abs() < 1e-9);
+        assert!(p.cfl_time_step(0.0).is_infinite());
     }
 }
