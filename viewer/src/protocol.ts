@@ -4,7 +4,7 @@ export type Vec3 = [number, number, number];
 export type Quat = [number, number, number, number];
 export type GravityMode = 'camera' | 'fixed' | 'off';
 export type ColorBy = 'none' | 'speed' | 'density' | 'surface';
-export type SurfaceTensionMethod = 'color_field' | 'zorilla2020';
+export type SurfaceTensionMethod = 'akinci2013' | 'color_field' | 'zorilla2020';
 
 export interface Params {
   surface_tension: number;

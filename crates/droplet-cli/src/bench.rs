@@ -113,6 +113,7 @@ pub fn dam_break_scene(
         "version = 1\nname = \"bench dam break {n}\"\n[simulation]\nparticle_spacing = {spacing}\nsupport_radius = {h}\n\
          time_step = {dt}\n\
          max_particles = 100000000\n[material]\nstiffness = 1000.0\nviscosity = 0.3\nsurface_tension = {sigma}\n\
+         surface_tension_method = \"color_field\"\n\
          [solver]\npressure = \"{solver}\"\n[boundary]\nwalls = \"{walls}\"\n\
          [[fluid]]\nshape = \"box\"\nmin = [-0.5, -0.5, -0.5]\nmax = [-0.1, 0.3, 0.5]\n"
     );

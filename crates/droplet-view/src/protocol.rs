@@ -75,8 +75,9 @@ pub enum Control {
         /// Time step (s), > 0.
         #[serde(default)]
         time_step: Option<f32>,
-        /// Surface tension method: `"color_field"` (the seed's) or `"zorilla2020"`
-        /// (classified surface particles, Monte Carlo curvature).
+        /// Surface tension method: `"akinci2013"` (pairwise cohesion and curvature),
+        /// `"color_field"` (the seed's) or `"zorilla2020"` (classified surface particles,
+        /// Monte Carlo curvature).
         #[serde(default)]
         surface_tension_method: Option<SurfaceTensionMethod>,
     },
@@ -428,6 +429,7 @@ mod tests {
             r#"{"type":"params","viscosity":0.2,"time_step":4e-4}"#,
             r#"{"type":"params","surface_tension_method":"zorilla2020"}"#,
             r#"{"type":"params","surface_tension_method":"color_field"}"#,
+            r#"{"type":"params","surface_tension_method":"akinci2013"}"#,
             r#"{"type":"spacing","particle_spacing":0.03}"#,
             r#"{"type":"pause"}"#,
             r#"{"type":"resume"}"#,
@@ -448,7 +450,7 @@ mod tests {
     fn bad_controls_give_messages() {
         let e = parse_control(r#"{"type":"params","surface_tension_method":"magic"}"#).unwrap_err();
         assert!(
-            e.contains("color_field") && e.contains("zorilla2020"),
+            e.contains("akinci2013") && e.contains("color_field") && e.contains("zorilla2020"),
             "{e}"
         );
         assert!(parse_control("not json").unwrap_err().contains("invalid"));

@@ -796,6 +796,7 @@ mod tests {
                     "none",
                     "zorilla2020",
                     "color_field",
+                    "akinci2013",
                     "default",
                     "ball",
                     "../ball",

@@ -5,11 +5,12 @@ fn main() {
     let scene = droplet::Scene::load(std::path::Path::new(&args[1])).unwrap();
     let duration: f64 = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(2.0);
     let mut sim = scene.build().unwrap();
-    let every = (0.1 / sim.params.time_step as f64).round() as u64;
+    let mut next = 0.1;
     println!("t asphericity max_speed density_err com");
     while sim.time() < duration {
         let r = sim.step().unwrap();
-        if sim.step_count().is_multiple_of(every) {
+        if sim.time() >= next - 1e-9 {
+            next += 0.1;
             println!(
                 "{:.2} {:.4} {:.3} {:.4} {:?}",
                 sim.time(),

@@ -93,8 +93,12 @@ pub struct MaterialSection {
     pub surface_threshold: Option<Real>,
     /// Clamp negative pressures to zero. Default true (see docs/method.md).
     pub clamp_negative_pressure: bool,
-    /// `color_field` (default, the seed's) or `zorilla2020`.
+    /// `akinci2013` (default), `color_field` (the seed's, as the paper writes it) or
+    /// `zorilla2020`.
     pub surface_tension_method: crate::surface::SurfaceTensionMethod,
+    /// Adhesion to boundary particles of `akinci2013`, a multiple of its cohesion
+    /// coefficient. Default 0.
+    pub adhesion: Real,
 }
 
 impl Default for MaterialSection {
@@ -107,7 +111,8 @@ impl Default for MaterialSection {
             surface_tension: 0.0,
             surface_threshold: None,
             clamp_negative_pressure: true,
-            surface_tension_method: crate::surface::SurfaceTensionMethod::ColorField,
+            surface_tension_method: crate::surface::SurfaceTensionMethod::Akinci2013,
+            adhesion: 0.0,
         }
     }
 }
@@ -552,6 +557,7 @@ impl Scene {
         let non_negative = [
             ("material.viscosity", f.material.viscosity),
             ("material.surface_tension", f.material.surface_tension),
+            ("material.adhesion", f.material.adhesion),
             (
                 "material.surface_threshold",
                 f.material.surface_threshold.unwrap_or(0.0),
@@ -991,6 +997,7 @@ impl Scene {
             surface_tension_method: f.material.surface_tension_method,
             // Validated in `validate`.
             zorilla2020: f.zorilla2020.params().unwrap_or_default(),
+            adhesion: f.material.adhesion,
             boundary_viscosity: f.boundary.viscosity.unwrap_or(f.material.viscosity),
             density_kernel,
         }

@@ -25,6 +25,7 @@ use crate::solver::dfsph::{self, DfsphInput, DfsphScratch};
 use crate::solver::{
     AdaptiveTimeStep, IterativeParams, PressureSolver, SolveReport, tait_pressure,
 };
+use crate::surface::akinci2013::{self, Akinci2013Params};
 use crate::surface::zorilla2020::{self, Zorilla2020Params};
 use crate::surface::{SurfaceInput, SurfaceTensionMethod};
 use glam::Vec3A;
@@ -98,10 +99,13 @@ pub struct Params {
     pub adaptive_time_step: Option<AdaptiveTimeStep>,
     /// Tolerances and iteration limits of iterative solvers.
     pub iterative: IterativeParams,
-    /// Surface tension method. Default the seed's colour field.
+    /// Surface tension method. Default Akinci et al. 2013 (momentum-conserving).
     pub surface_tension_method: SurfaceTensionMethod,
     /// Parameters of [`SurfaceTensionMethod::Zorilla2020`].
     pub zorilla2020: Zorilla2020Params,
+    /// Adhesion of [`SurfaceTensionMethod::Akinci2013`] to boundary particles, as a
+    /// multiple of its cohesion coefficient. Default 0 (off).
+    pub adhesion: Real,
     /// Viscosity `mu_b` (Pa s) of the friction between fluid and boundary particles
     /// (`crate::boundary`); 0 is a free-slip boundary. Default 0.5 (the fluid default).
     pub boundary_viscosity: Real,
@@ -129,8 +133,9 @@ impl Default for Params {
             sound_speed: 20.0,
             adaptive_time_step: None,
             iterative: IterativeParams::default(),
-            surface_tension_method: SurfaceTensionMethod::ColorField,
+            surface_tension_method: SurfaceTensionMethod::Akinci2013,
             zorilla2020: Zorilla2020Params::default(),
+            adhesion: 0.0,
             boundary_viscosity: 0.5,
             density_kernel: DensityKernel::Poly6,
         }
@@ -304,6 +309,8 @@ pub struct Simulation {
     timings: StageTimings,
     last_report: StepReport,
     dfsph: DfsphScratch,
+    /// Colour-field normals of the pairwise surface methods (scratch of one step).
+    surface_normals: Vec<Vec3A>,
     boundary: Option<Box<BoundaryParticles>>,
     /// Largest |a| of the last step (for the adaptive time step).
     max_acceleration: Real,
@@ -342,6 +349,7 @@ impl Simulation {
             timings: StageTimings::default(),
             last_report: StepReport::default(),
             dfsph: DfsphScratch::default(),
+            surface_normals: Vec::new(),
             boundary: None,
             max_acceleration: 0.0,
         };
@@ -907,7 +915,8 @@ impl Simulation {
         let n = self.len();
         let p = &mut self.particles;
         p.surface_flag.resize(n, 0);
-        if self.params.surface_tension_method != SurfaceTensionMethod::Zorilla2020 {
+        let method = self.params.surface_tension_method;
+        if method == SurfaceTensionMethod::ColorField {
             p.surface_force = Vec::new();
             return;
         }
@@ -921,13 +930,31 @@ impl Simulation {
             particle_mass: self.params.particle_mass,
             surface_tension: self.params.surface_tension,
             step: self.step,
+            boundary: self.boundary.as_deref(),
         };
-        zorilla2020::compute_surface_forces(
-            &input,
-            &self.params.zorilla2020,
-            &mut p.surface_force,
-            &mut p.surface_flag,
-        );
+        let threshold = self.params.surface_threshold;
+        let (force, flag) = (&mut p.surface_force, &mut p.surface_flag);
+        match method {
+            SurfaceTensionMethod::ColorField => unreachable!("fused into the force pass"),
+            _ if self.params.surface_tension <= 0.0 => {
+                force.fill(Vec3A::ZERO);
+                flag.fill(0);
+            }
+            SurfaceTensionMethod::Zorilla2020 => {
+                zorilla2020::compute_surface_forces(&input, &self.params.zorilla2020, force, flag)
+            }
+            SurfaceTensionMethod::Akinci2013 => akinci2013::akinci2013(
+                &input,
+                &Akinci2013Params {
+                    adhesion: self.params.adhesion,
+                },
+                self.params.rest_density,
+                threshold,
+                &mut self.surface_normals,
+                force,
+                flag,
+            ),
+        }
     }
 
     /// Stage 4: symplectic Euler $v \mathrel{+}= \Delta t\,a$, $x \mathrel{+}= \Delta t\,v$,

@@ -137,6 +137,7 @@ fn only_surface_particles_get_a_force_and_it_points_inwards() {
         particle_mass: p.particle_mass,
         surface_tension: p.surface_tension,
         step: sim.step_count(),
+        boundary: None,
     };
     // The neighbour lists are from before the last move; recompute on a fresh state.
     let fresh = Simulation::new(

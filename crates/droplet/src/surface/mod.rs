@@ -6,6 +6,7 @@
 //! *density* (N/m^3, divided by the density in the force pass) and a surface flag per
 //! slot.
 
+pub mod akinci2013;
 pub mod classifier;
 pub mod ground_truth;
 pub mod halton;
@@ -18,13 +19,17 @@ use glam::Vec3A;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SurfaceTensionMethod {
-    /// The seed's colour field (Müller et al. 2003) on every particle whose colour-field
-    /// normal is longer than `surface_threshold` (default).
-    #[default]
+    /// The seed's colour field (Müller et al. 2003) as the paper writes it: $\sigma\kappa n$
+    /// on every particle whose colour-field normal is longer than `surface_threshold`. It
+    /// does not conserve momentum: a free blob drifts (docs/surface-tension.md).
     ColorField,
     /// Zorilla et al. 2020: linear classification of surface particles, Monte Carlo
     /// curvature on the classified surface particles only.
     Zorilla2020,
+    /// Akinci et al. 2013: pairwise cohesion and curvature, with optional adhesion to
+    /// boundary particles; conserves momentum ([`akinci2013`]). Default.
+    #[default]
+    Akinci2013,
 }
 
 /// Read-only view of the state a surface method needs, all in slot order.
@@ -45,6 +50,8 @@ pub struct SurfaceInput<'a> {
     pub surface_tension: Real,
     /// Step number (seeds the deterministic sampling).
     pub step: u64,
+    /// Boundary particles (for adhesion), their lists per fluid particle in `neighbours`.
+    pub boundary: Option<&'a crate::boundary::BoundaryParticles>,
 }
 
 /// Offsets `x_j - x_i` of the neighbours of slot `i` (itself excluded) closer than `reach`,
