@@ -169,6 +169,35 @@ impl Params {
         }
     }
 
+    /// Stability bound of the explicit viscosity (infinite without viscosity). Forward
+    /// Euler on $\dot v_i = \nu \sum_j V_j (v_j - v_i) \nabla^2 W_{ij}$ is stable while
+    /// $\Delta t\,\nu\,\lambda_{max} \le 2$, and Gershgorin bounds $\lambda_{max}$ by
+    /// $2 D$ with $D = \sum_j V_j |\nabla^2 W_{ij}|$, in the continuum $\int |\nabla^2 W|\,dV$
+    /// ($15/h^2$ for Müller's kernel): $\Delta t \le 1 / (\nu D)$, with
+    /// $\nu = \mu / \rho_0$. Measured on the zero-gravity blob (10 Pa s, h = 0.02 m, DFSPH):
+    /// quiet at 4 ms ($1.5/(\nu D)$), every particle jittering at 5 ms.
+    pub fn viscous_time_step(&self) -> Real {
+        let nu = self.viscosity / self.rest_density;
+        if !(nu > 0.0) {
+            return Real::INFINITY;
+        }
+        let h = self.support_radius;
+        let (poly6, visc) = (Poly6::new(h), Viscosity::new(h));
+        let n = 256;
+        let dr = h / n as Real;
+        let d: Real = (0..n)
+            .map(|k| {
+                let r = (k as Real + 0.5) * dr;
+                let lap = match self.viscosity_kernel {
+                    ViscosityKernel::Muller2003 => visc.laplacian(r),
+                    ViscosityKernel::Poly6 => poly6.laplacian_r2(r * r),
+                };
+                lap.abs() * 4.0 * std::f32::consts::PI * r * r * dr
+            })
+            .sum();
+        1.0 / (nu * d)
+    }
+
     /// The CFL bound as a formula, for messages.
     pub fn cfl_rule(&self) -> &'static str {
         match self.pressure_solver {
@@ -616,9 +645,10 @@ impl Simulation {
         result
     }
 
-    /// The adaptive time step, if enabled: the CFL bound ([`Params::cfl_time_step`]) and
-    /// the force bound $0.25\sqrt{h / a_{max}}$ (Monaghan 1992) with the current speeds and
-    /// the last step's accelerations, clamped to the configured range. DFSPH bounds the
+    /// The adaptive time step, if enabled: the CFL bound ([`Params::cfl_time_step`]), the
+    /// force bound $0.25\sqrt{h / a_{max}}$ (Monaghan 1992) with the current speeds and
+    /// the last step's accelerations, and the viscous bound
+    /// ([`Params::viscous_time_step`]), clamped to the configured range. DFSPH bounds the
     /// speed the step will reach, $|v + \Delta t\,a|$ with the last step's $a$ and
     /// $\Delta t$ (as BK17's implementation in SPlisHSPlasH does): a falling or impacting
     /// particle's speed grows within the step.
@@ -641,7 +671,11 @@ impl Simulation {
             } else {
                 Real::INFINITY
             };
-            let bound = self.params.cfl_time_step(v_max).min(force_bound);
+            let bound = self
+                .params
+                .cfl_time_step(v_max)
+                .min(force_bound)
+                .min(self.params.viscous_time_step());
             self.params.time_step = bound.clamp(a.min_time_step, a.max_time_step);
         }
     }
@@ -1555,6 +1589,38 @@ mod tests {
             ..Params::default()
         };
         assert!((p.cfl_time_step(10.0) - 0.4 * 0.1 / 20.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_viscous_bound_is_the_gershgorin_bound_of_the_discrete_laplacian() {
+        // On a lattice, 1 / (nu sum_j V_j |lap W_ij|) is what the continuum integral gives,
+        // to the lattice's accuracy.
+        let (s, h) = (0.01f32, 0.02f32);
+        let p = Params {
+            support_radius: h,
+            viscosity: 10.0,
+            ..Params::default()
+        };
+        let visc = Viscosity::new(h);
+        let mut sum = 0.0;
+        for (a, b, c) in
+            (-3..=3).flat_map(|a| (-3..=3).flat_map(move |b| (-3..=3).map(move |c| (a, b, c))))
+        {
+            let r = Vec3A::new(a as f32, b as f32, c as f32).length() * s;
+            if r > 0.0 && r < h {
+                sum += s * s * s * visc.laplacian(r);
+            }
+        }
+        let lattice = 1.0 / (0.01 * sum);
+        let bound = p.viscous_time_step();
+        assert!((bound / lattice - 1.0).abs() < 0.2, "{bound} vs {lattice}");
+        // 15 / h^2 for Müller's kernel.
+        assert!((bound - h * h / (15.0 * 0.01)).abs() < 1e-3 * bound);
+        let inviscid = Params {
+            viscosity: 0.0,
+            ..p
+        };
+        assert!(inviscid.viscous_time_step().is_infinite());
     }
 
     #[test]
