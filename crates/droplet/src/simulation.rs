@@ -178,7 +178,7 @@ impl Params {
     /// quiet at 4 ms ($1.5/(\nu D)$), every particle jittering at 5 ms.
     pub fn viscous_time_step(&self) -> Real {
         let nu = self.viscosity / self.rest_density;
-        if !(nu > 0.0) {
+        if nu <= 0.0 || nu.is_nan() {
             return Real::INFINITY;
         }
         let h = self.support_radius;
