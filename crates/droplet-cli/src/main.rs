@@ -29,7 +29,7 @@ enum Command {
     /// frames; writes PLY, OBJ or VTK meshes.
     Mesh(mesh::MeshArgs),
     /// Validation cases against reference data (hydrostatic column, dam break vs Martin &
-    /// Moyce, cube to sphere, oscillating drop vs Rayleigh), for each pressure solver; writes
+    /// Moyce, zero-gravity blob, oscillating drop vs Rayleigh), for each pressure solver; writes
     /// a Markdown report with PNG plots.
     Validate(validate::ValidateArgs),
     /// Live 3D viewer: run a scene natively and watch and steer it in the browser

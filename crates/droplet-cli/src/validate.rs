@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 /// Options of `droplet validate`.
 #[derive(Args, Debug)]
 pub struct ValidateArgs {
-    /// Cases to run (default: all): hydrostatic, dam_break, cube_to_sphere, oscillating_drop.
+    /// Cases to run (default: all): hydrostatic, dam_break, blob, oscillating_drop.
     pub cases: Vec<String>,
     /// Output directory for report.md, results.json and the plots.
     #[arg(long, default_value = "validation")]

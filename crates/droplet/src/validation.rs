@@ -1,10 +1,11 @@
 //! Validation cases against the reference data of `shared/reference/validation-data.md`:
-//! hydrostatic column, dam break (Martin & Moyce 1952), zero-gravity cube to sphere, and
+//! hydrostatic column, dam break (Martin & Moyce 1952), zero-gravity blob (a cube to a sphere), and
 //! the oscillating drop (Rayleigh). Each case builds its scene for a given solver and
 //! resolution, runs it and returns measured metrics with their references and
 //! tolerances, plus time series for plots. `droplet validate` writes the report; the test
 //! suite runs quick versions.
 
+use crate::Real;
 use crate::analysis::asphericity;
 use crate::boundary::WallModel;
 use crate::scene::Scene;
@@ -85,12 +86,7 @@ impl CaseReport {
 }
 
 /// The cases, by name.
-pub const CASES: [&str; 4] = [
-    "hydrostatic",
-    "dam_break",
-    "cube_to_sphere",
-    "oscillating_drop",
-];
+pub const CASES: [&str; 4] = ["hydrostatic", "dam_break", "blob", "oscillating_drop"];
 
 /// Resolution of a run: `quick` for the test suite, `full` for the report.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -129,7 +125,7 @@ pub fn run_case(
     let mut r = match case {
         "hydrostatic" => hydrostatic(solver, resolution, walls),
         "dam_break" => dam_break(solver, resolution, walls),
-        "cube_to_sphere" => cube_to_sphere(solver, resolution, walls),
+        "blob" => blob(solver, resolution, walls),
         "oscillating_drop" => oscillating_drop(solver, resolution, walls),
         _ => return None,
     };
@@ -196,15 +192,11 @@ pub fn known_deviation(
              are commonly read as delayed by the gate's opening. The first, agitated DFSPH was \
              at 7.4 %: its noise slowed the front."
         }
-        ("cube_to_sphere", "dfsph", _) if metric.starts_with("final asphericity") => {
-            "Since DFSPH sums the density with the cubic spline (issue #13) the quick cube ends at \
-             0.053 instead of 0.031 (target 0.05); the colour-field force is still poly6's, on \
-             the new densities. Not investigated (issue #14, surface tension)."
-        }
-        ("cube_to_sphere", "dfsph", _) if metric.starts_with("centre-of-mass") => {
-            "The colour-field force sigma kappa n is per particle, not pairwise, so it does not \
-             conserve momentum; it cancels over a symmetric, calm blob (the seed solver drifts \
-             less than 0.1 mm) but not over an agitated one (issue #14)."
+        ("blob", "dfsph", _) if metric.starts_with("largest asphericity from 3 s") => {
+            "With DFSPH the blob rounds more slowly than with the compressible solvers (0.026 at \
+             3 s on the shipped scene, below 0.02 from 5.5 s; docs/surface-tension.md): an \
+             incompressible viscous drop relaxes at its viscous time, not faster through \
+             compression. Not a drift: the centre of mass stays within 1e-7 m."
         }
         ("oscillating_drop", "muller2003", _) => {
             "The seed's drop oscillates, but the period depends on the resolution: 17 % short at \
@@ -459,69 +451,108 @@ pub fn dam_break(solver: PressureSolver, resolution: Resolution, walls: WallMode
     out
 }
 
-/// Zero-gravity cube becoming a sphere: asphericity over time (target below 0.05 and half
-/// the cube's) and centre-of-mass drift (below a tenth of the spacing).
-pub fn cube_to_sphere(
-    solver: PressureSolver,
-    resolution: Resolution,
-    walls: WallModel,
-) -> CaseReport {
-    let (half, t_end) = match resolution {
-        Resolution::Quick => (0.05, 1.5),
-        Resolution::Full => (0.1, 3.0),
+/// The seed's experiment (issue #14): a zero-gravity cube of water (stiffness 100, 10 Pa s,
+/// sigma = 1 N/m, the default surface tension method) must become a sphere and stay one.
+/// Metrics per resolution: the smallest asphericity reached (target 0.02), the largest
+/// from 3 s on (target 0.025; a lattice-sampled ball reads about 0.012) and the drift of
+/// the centre of mass (target 0.1 mm). Quick: a 1,000-particle cube for 3 s (targets 0.025
+/// and 0.03: a coarse ball reads higher and 3 s is short); full: the shipped
+/// `scenes/zero_gravity_blob.toml`
+/// (8,000 particles, spacing 0.01 m) and the same cube at spacing 0.0125 m (4,096), 10 s.
+pub fn blob(solver: PressureSolver, resolution: Resolution, walls: WallModel) -> CaseReport {
+    let runs: &[(Real, Real, f64, Real, Real)] = match resolution {
+        // (half size, spacing, duration, target reached, target from 3 s)
+        Resolution::Quick => &[(0.05, 0.01, 3.0, 0.025, 0.03)],
+        Resolution::Full => &[
+            (0.1, 0.01, 10.0, 0.02, 0.025),
+            (0.1, 0.0125, 10.0, 0.02, 0.025),
+        ],
     };
-    let spacing = 0.01;
-    let text = format!(
-        "version = 1\n[simulation]\nparticle_spacing = {spacing}\nsupport_radius = 0.02\ntime_step = 5e-4\n\
-         [material]\nstiffness = 100.0\nviscosity = 10.0\nsurface_tension = 1.0\nsurface_threshold = 15.0\n{}\
-         [container]\nsize = 0.6\n[gravity]\nmode = \"off\"\n\
-         [[fluid]]\nshape = \"box\"\nmin = [-{half}, -{half}, -{half}]\nmax = [{half}, {half}, {half}]\n",
-        solver_toml(solver, walls).replace("sound_speed = 25.0", "sound_speed = 10.0")
-    );
-    let mut sim = build(&text);
-    let a0 = asphericity(sim.positions(), 512);
-    let mut simulated = vec![(0.0, a0)];
-    let mut next = 0.05;
-    let result = run_until(&mut sim, t_end, |s| {
-        if s.time() >= next {
-            next += 0.05;
-            simulated.push((s.time(), asphericity(s.positions(), 512)));
+    let mut out: Option<CaseReport> = None;
+    let mut metrics = Vec::new();
+    let mut series = Vec::new();
+    for &(half, spacing, t_end, reached, held) in runs {
+        let text = format!(
+            "version = 1\n[simulation]\nparticle_spacing = {spacing}\nsupport_radius = {}\ntime_step = 5e-4\n\
+             [material]\nstiffness = 100.0\nviscosity = 10.0\nsurface_tension = 1.0\nsurface_threshold = {}\n{}\
+             [container]\nsize = 0.6\n[gravity]\nmode = \"off\"\n\
+             [[fluid]]\nshape = \"box\"\nmin = [-{half}, -{half}, -{half}]\nmax = [{half}, {half}, {half}]\n",
+            2.0 * spacing,
+            0.3 / (2.0 * spacing),
+            solver_toml(solver, walls).replace("sound_speed = 25.0", "sound_speed = 10.0")
+        );
+        let mut sim = build(&text);
+        let c0 = sim.center_of_mass();
+        let a0 = asphericity(sim.positions(), 512);
+        let mut simulated = vec![(0.0, a0)];
+        let (mut next, mut drift) = (0.05, 0.0f64);
+        let result = run_until(&mut sim, t_end, |s| {
+            let c = s.center_of_mass();
+            drift = drift.max(
+                ((c[0] - c0[0]).powi(2) + (c[1] - c0[1]).powi(2) + (c[2] - c0[2]).powi(2)).sqrt(),
+            );
+            if s.time() >= next {
+                next += 0.05;
+                simulated.push((s.time(), asphericity(s.positions(), 512)));
+            }
+        });
+        let mut r = report("blob", solver, &sim);
+        if let Err(e) = result {
+            r.failure = Some(e.to_string());
         }
-    });
-    let mut out = report("cube_to_sphere", solver, &sim);
-    if let Err(e) = result {
-        out.failure = Some(e.to_string());
+        let lowest = simulated.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+        let late = simulated
+            .iter()
+            .filter(|p| p.0 >= 3.0 - 1e-9)
+            .map(|p| p.1)
+            .fold(0.0, f64::max);
+        let at = format!("{} particles", sim.len());
+        metrics.extend([
+            Metric {
+                name: format!("initial asphericity ({at})"),
+                value: a0,
+                reference: None,
+                tolerance: None,
+            },
+            Metric {
+                name: format!("lowest asphericity ({at})"),
+                value: lowest,
+                reference: None,
+                tolerance: Some(reached as f64),
+            },
+            Metric {
+                name: format!("largest asphericity from 3 s on ({at})"),
+                value: late,
+                reference: None,
+                tolerance: Some(held as f64),
+            },
+            Metric {
+                name: format!("centre-of-mass drift, m ({at})"),
+                value: drift,
+                reference: None,
+                tolerance: Some(1e-4),
+            },
+        ]);
+        series.push(Series {
+            name: format!("blob_asphericity_{}", sim.len()),
+            x_label: "time (s)".into(),
+            y_label: "asphericity".into(),
+            simulated,
+            reference: Vec::new(),
+        });
+        out = Some(match out {
+            None => r,
+            Some(mut first) => {
+                first.failure = first.failure.or(r.failure);
+                first.particles += r.particles;
+                first.steps += r.steps;
+                first
+            }
+        });
     }
-    let a1 = simulated.last().map(|p| p.1).unwrap_or(a0);
-    let com = sim.center_of_mass();
-    let drift = (com[0] * com[0] + com[1] * com[1] + com[2] * com[2]).sqrt();
-    out.metrics = vec![
-        Metric {
-            name: "initial asphericity".into(),
-            value: a0,
-            reference: None,
-            tolerance: None,
-        },
-        Metric {
-            name: "final asphericity".into(),
-            value: a1,
-            reference: None,
-            tolerance: Some(0.05f64.min(a0 / 2.0)),
-        },
-        Metric {
-            name: "centre-of-mass drift (m)".into(),
-            value: drift,
-            reference: None,
-            tolerance: Some(0.1 * spacing),
-        },
-    ];
-    out.series.push(Series {
-        name: "cube_to_sphere_asphericity".into(),
-        x_label: "time (s)".into(),
-        y_label: "asphericity".into(),
-        simulated,
-        reference: Vec::new(),
-    });
+    let mut out = out.expect("at least one run");
+    out.metrics = metrics;
+    out.series = series;
     out
 }
 

@@ -46,7 +46,7 @@ fn wcsph_keeps_a_resting_column_within_one_percent() {
 #[test]
 fn the_seed_solver_rounds_the_zero_gravity_cube() {
     let r = run_case(
-        "cube_to_sphere",
+        "blob",
         PressureSolver::Muller2003,
         Resolution::Quick,
         WallModel::Particles,
