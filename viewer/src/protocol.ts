@@ -4,7 +4,12 @@ export type Vec3 = [number, number, number];
 export type Quat = [number, number, number, number];
 export type GravityMode = 'camera' | 'fixed' | 'off';
 export type ColorBy = 'none' | 'speed' | 'density' | 'surface';
-export type SurfaceTensionMethod = 'akinci2013' | 'color_field' | 'zorilla2020';
+export type SurfaceTensionMethod =
+  | 'akinci2013'
+  | 'color_field'
+  | 'color_field_conserving'
+  | 'zorilla2020'
+  | 'zorilla2020_conserving';
 
 export interface Params {
   surface_tension: number;

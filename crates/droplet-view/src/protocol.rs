@@ -76,8 +76,9 @@ pub enum Control {
         #[serde(default)]
         time_step: Option<f32>,
         /// Surface tension method: `"akinci2013"` (pairwise cohesion and curvature),
-        /// `"color_field"` (the seed's) or `"zorilla2020"` (classified surface particles,
-        /// Monte Carlo curvature).
+        /// `"color_field"` (the seed's), `"zorilla2020"` (classified surface particles,
+        /// Monte Carlo curvature), or `"color_field_conserving"` /
+        /// `"zorilla2020_conserving"` (each body's net surface force removed).
         #[serde(default)]
         surface_tension_method: Option<SurfaceTensionMethod>,
     },
@@ -430,6 +431,8 @@ mod tests {
             r#"{"type":"params","surface_tension_method":"zorilla2020"}"#,
             r#"{"type":"params","surface_tension_method":"color_field"}"#,
             r#"{"type":"params","surface_tension_method":"akinci2013"}"#,
+            r#"{"type":"params","surface_tension_method":"color_field_conserving"}"#,
+            r#"{"type":"params","surface_tension_method":"zorilla2020_conserving"}"#,
             r#"{"type":"spacing","particle_spacing":0.03}"#,
             r#"{"type":"pause"}"#,
             r#"{"type":"resume"}"#,

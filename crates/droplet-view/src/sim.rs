@@ -797,6 +797,8 @@ mod tests {
                     "zorilla2020",
                     "color_field",
                     "akinci2013",
+                    "color_field_conserving",
+                    "zorilla2020_conserving",
                     "default",
                     "ball",
                     "../ball",

@@ -26,6 +26,8 @@ use crate::solver::{
     AdaptiveTimeStep, IterativeParams, PressureSolver, SolveReport, tait_pressure,
 };
 use crate::surface::akinci2013::{self, Akinci2013Params};
+use crate::surface::conserve;
+pub use crate::surface::surface_tension_force;
 use crate::surface::zorilla2020::{self, Zorilla2020Params};
 use crate::surface::{SurfaceInput, SurfaceTensionMethod};
 use glam::Vec3A;
@@ -977,6 +979,14 @@ impl Simulation {
             SurfaceTensionMethod::Zorilla2020 => {
                 zorilla2020::compute_surface_forces(&input, &self.params.zorilla2020, force, flag)
             }
+            SurfaceTensionMethod::Zorilla2020Conserving => {
+                zorilla2020::compute_surface_forces(&input, &self.params.zorilla2020, force, flag);
+                conserve::remove_net_force_per_body(input.neighbours, input.volumes, flag, force);
+            }
+            SurfaceTensionMethod::ColorFieldConserving => {
+                conserve::color_field_forces(&input, threshold, force, flag);
+                conserve::remove_net_force_per_body(input.neighbours, input.volumes, flag, force);
+            }
             SurfaceTensionMethod::Akinci2013 => akinci2013::akinci2013(
                 &input,
                 &Akinci2013Params {
@@ -1410,24 +1420,6 @@ impl ForceContext {
             *sum = factor * lanes.reduce_add();
         }
         sums
-    }
-}
-
-/// Colour-field surface force density, Müller 2003 eq. (19):
-/// $f^s = -\sigma \nabla^2 C \frac{n}{|n|}$, i.e. $\sigma \kappa n$ with
-/// $\kappa = -\nabla^2 C / |n|$, applied only where $|n| >$ `threshold`.
-#[inline(always)]
-pub fn surface_tension_force(
-    normal: Vec3A,
-    lap_color: Real,
-    sigma: Real,
-    threshold: Real,
-) -> Vec3A {
-    let len = normal.length();
-    if len > threshold && len > 0.0 {
-        normal * (-sigma * lap_color / len)
-    } else {
-        Vec3A::ZERO
     }
 }
 

@@ -47,17 +47,42 @@ fn drift_over_ten_seconds(solver: &str, method: &str) -> (f64, f64, f64) {
     (drift, momentum, a)
 }
 
-#[test]
-fn akinci2013_keeps_a_free_blob_in_place_with_every_pressure_solver() {
+/// Issue #14: below 0.1 mm over 10 s for every momentum-conserving method with every
+/// pressure solver. With `round_by`, the forces must also have done their job: the cube
+/// (0.10) became round. (The colour field, conserving or not, does not stay round with
+/// WCSPH: docs/surface-tension.md.)
+fn keeps_a_free_blob_in_place(method: &str, round_by: Option<f64>) {
     for solver in ["muller2003", "wcsph", "dfsph"] {
-        let (drift, momentum, a) = drift_over_ten_seconds(solver, "akinci2013");
-        // Issue #14: below 0.1 mm over 10 s. A speed of 1e-5 m/s would carry it 0.1 mm.
-        assert!(drift < 1e-4, "{solver}: centre of mass moved {drift:.3e} m");
+        let (drift, momentum, a) = drift_over_ten_seconds(solver, method);
+        // A speed of 1e-5 m/s would carry it 0.1 mm in 10 s.
+        assert!(
+            drift < 1e-4,
+            "{solver}/{method}: centre of mass moved {drift:.3e} m"
+        );
         assert!(
             momentum < 1e-6,
-            "{solver}: momentum per mass {momentum:.3e} m/s"
+            "{solver}/{method}: momentum per mass {momentum:.3e} m/s"
         );
-        // And the forces did their job: the cube (0.10) became round.
-        assert!(a < 0.05, "{solver}: asphericity {a:.4} after 10 s");
+        if let Some(bound) = round_by {
+            assert!(
+                a < bound,
+                "{solver}/{method}: asphericity {a:.4} after 10 s"
+            );
+        }
     }
+}
+
+#[test]
+fn akinci2013_keeps_a_free_blob_in_place_with_every_pressure_solver() {
+    keeps_a_free_blob_in_place("akinci2013", Some(0.03));
+}
+
+#[test]
+fn the_conserving_colour_field_keeps_a_free_blob_in_place_with_every_pressure_solver() {
+    keeps_a_free_blob_in_place("color_field_conserving", None);
+}
+
+#[test]
+fn the_conserving_classified_method_keeps_a_free_blob_in_place_with_every_pressure_solver() {
+    keeps_a_free_blob_in_place("zorilla2020_conserving", None);
 }

@@ -8,6 +8,7 @@
 
 pub mod akinci2013;
 pub mod classifier;
+pub mod conserve;
 pub mod ground_truth;
 pub mod halton;
 pub mod zorilla2020;
@@ -26,6 +27,11 @@ pub enum SurfaceTensionMethod {
     /// Zorilla et al. 2020: linear classification of surface particles, Monte Carlo
     /// curvature on the classified surface particles only.
     Zorilla2020,
+    /// The seed's colour field, each body's net surface force removed
+    /// ([`conserve::remove_net_force_per_body`]): conserves momentum.
+    ColorFieldConserving,
+    /// Zorilla et al. 2020 with each body's net surface force removed: conserves momentum.
+    Zorilla2020Conserving,
     /// Akinci et al. 2013: pairwise cohesion and curvature, with optional adhesion to
     /// boundary particles; conserves momentum ([`akinci2013`]). Default.
     #[default]
@@ -69,4 +75,22 @@ pub fn neighbour_offsets<'a>(
         .others(i)
         .map(move |j| positions[j] - x_i)
         .filter(move |o| o.length_squared() < reach2)
+}
+
+/// Colour-field surface force density, Müller 2003 eq. (19):
+/// $f^s = -\sigma \nabla^2 C \frac{n}{|n|}$, i.e. $\sigma \kappa n$ with
+/// $\kappa = -\nabla^2 C / |n|$, applied only where $|n| >$ `threshold`.
+#[inline(always)]
+pub fn surface_tension_force(
+    normal: Vec3A,
+    lap_color: Real,
+    sigma: Real,
+    threshold: Real,
+) -> Vec3A {
+    let len = normal.length();
+    if len > threshold && len > 0.0 {
+        normal * (-sigma * lap_color / len)
+    } else {
+        Vec3A::ZERO
+    }
 }
