@@ -323,6 +323,10 @@ function onState(s: State) {
   $('sps').textContent = s.steps_per_second.toFixed(0);
   $('particles').textContent = s.particles.toLocaleString('en');
   $('density-error').textContent = `${(100 * s.density_error).toFixed(2)} %`;
+  $('pressure-solver').textContent = s.pressure_solver;
+  $('solver-iterations').textContent = s.solver
+    ? `${s.solver.divergence_iterations} + ${s.solver.density_iterations} (avg ${(100 * s.solver.density_solve_error).toFixed(2)} %)`
+    : '–';
   $('sim-step').textContent = String(s.step);
   $('sim-time').textContent = `${s.time.toFixed(3)} s`;
   $('sim-rate').textContent =

@@ -33,6 +33,13 @@ export interface State {
   /** Pace asked for (simulated s per wall-clock s); null: as fast as possible. */
   speed: number | null;
   density_error: number;
+  pressure_solver: 'muller2003' | 'wcsph' | 'dfsph';
+  /** The iterative solver's last step (DFSPH), null for the others. */
+  solver: {
+    divergence_iterations: number;
+    density_iterations: number;
+    density_solve_error: number;
+  } | null;
   max_speed: number;
   cfl_time_step: number;
   paused: boolean;

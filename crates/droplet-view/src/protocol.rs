@@ -265,6 +265,10 @@ pub struct StateMessage {
     pub speed: Option<f64>,
     /// Largest relative compression of the last step.
     pub density_error: f32,
+    /// Pressure solver: `muller2003`, `wcsph` or `dfsph`.
+    pub pressure_solver: &'static str,
+    /// The iterative solver's last step (DFSPH), `null` for the others.
+    pub solver: Option<SolverState>,
     /// Largest speed of the last step (m/s).
     pub max_speed: f32,
     /// CFL bound of the last step (s).
@@ -290,6 +294,17 @@ pub struct StateMessage {
     pub controls_applied: u64,
     /// The last simulation error (a blow-up), if any.
     pub last_error: Option<String>,
+}
+
+/// What an iterative pressure solver did in the last step.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct SolverState {
+    /// Iterations of the divergence solve.
+    pub divergence_iterations: u32,
+    /// Iterations of the density solve.
+    pub density_iterations: u32,
+    /// Average compression the density solve reached (fraction of rest density).
+    pub density_solve_error: f32,
 }
 
 /// One entry of the scene list.

@@ -4,7 +4,7 @@
 use crate::format::{AttributeKind, Encoding, FrameInfo, encode_frame};
 use crate::protocol::{
     AckMessage, BoxState, ColorBy, Control, EventMessage, GravityModeName, GravityState,
-    ParamsState, StateMessage, error_json,
+    ParamsState, SolverState, StateMessage, error_json,
 };
 use crate::scenes::SceneList;
 use axum::body::Bytes;
@@ -239,6 +239,12 @@ impl Runner {
             sim_rate: self.sim_rate,
             speed: self.speed,
             density_error: report.max_density_error,
+            pressure_solver: droplet::validation::solver_name(sim.params.pressure_solver),
+            solver: report.density_solve.map(|d| SolverState {
+                divergence_iterations: report.divergence_solve.map_or(0, |v| v.iterations),
+                density_iterations: d.iterations,
+                density_solve_error: d.error,
+            }),
             max_speed: report.max_speed,
             cfl_time_step: report.cfl_time_step,
             paused: self.paused,
@@ -723,6 +729,41 @@ mod tests {
             guarded(|| -> u32 { panic!("static") }).unwrap_err(),
             "static"
         );
+    }
+
+    #[test]
+    fn the_state_reports_the_solver_and_dfsph_iterations() {
+        let dir = std::env::temp_dir().join(format!("droplet-view-solver-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for (solver, iterative) in [("muller2003", false), ("dfsph", true)] {
+            let path = dir.join(format!("{solver}.toml"));
+            std::fs::write(
+                &path,
+                format!(
+                    "version = 1\n[simulation]\nparticle_spacing = 0.03\n[solver]\npressure = \"{solver}\"\n\
+                     [[fluid]]\nshape = \"box\"\nmin = [-0.5, -0.5, -0.5]\nmax = [-0.2, 0.0, 0.0]\n"
+                ),
+            )
+            .unwrap();
+            let mut scenes = SceneList::scan(&dir);
+            let scene = Scene::load(&path).unwrap();
+            scenes.push(&path, &scene);
+            let mut runner = Runner::new(scenes, solver.into(), scene, None).unwrap();
+            for _ in 0..3 {
+                runner.sim.step().unwrap();
+            }
+            let state = runner.state();
+            assert_eq!(state.pressure_solver, solver);
+            match state.solver {
+                Some(s) if iterative => {
+                    // A falling column compresses: the density solve iterates and converges.
+                    assert!(s.density_iterations >= 1, "{s:?}");
+                    assert!(s.density_solve_error <= 1e-3, "{s:?}");
+                }
+                None if !iterative => {}
+                other => panic!("{solver}: solver state {other:?}"),
+            }
+        }
     }
 
     /// Control messages fuzzed: random bytes and random JSON (every control type and some

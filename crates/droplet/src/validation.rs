@@ -199,22 +199,24 @@ pub fn known_deviation(
              compression. Not a drift: the centre of mass stays within 1e-7 m."
         }
         ("oscillating_drop", "muller2003", _) => {
-            "The seed's drop oscillates, but the period depends on the resolution: 17 % short at \
-             the quick resolution (R / h = 4), 27 % long at the full one (R / h = 8, 17k \
-             particles). The colour-field curvature is biased at h = 2 s (a flat face of a lattice \
-             reads kappa = 260 1/m, docs/method.md), so the restoring force is not the \
-             geometric one; it does not converge over these two resolutions."
+            "With Akinci et al. 2013 (the default since issue #14) the quick drop's first zero \
+             crossing falls at 1.10 s (Rayleigh 1.11 s), but the swing is not Rayleigh's: the \
+             trough comes at 2.35 s instead of 1.67 s. The seed's pressure force has an extra \
+             p_i sum_j V_j grad W_ij term, a surface force proportional to the pressure, and \
+             Akinci's cohesion keeps the interior at about 1 kPa (stiffness 100), so that term is \
+             large here. The colour field before it: 17 % short at R / h = 4, 27 % long at R / h = 8."
+        }
+        ("oscillating_drop", "wcsph", _) => {
+            "With Akinci et al. 2013 the WCSPH drop rings (zero crossings 0.84, 1.47, 2.10 s at the \
+             quick resolution) with a period of about 1.25 s against Rayleigh's 2.22 s: the \
+             effective surface tension is about (2.22 / 1.25)^2 = 3.2 sigma. gamma is derived from \
+             the cohesion's surface energy alone (docs/surface-tension.md); the curvature term and \
+             K_ij add to it. Not calibrated yet (issue #14)."
         }
         ("oscillating_drop", _, _) => {
-            "With WCSPH and DFSPH the deformation <z^2> - (<x^2> + <y^2>)/2 rises and peaks (0.6-0.7 \
-             s, Rayleigh 0.56 s), then returns slowly: at the quick resolution WCSPH crosses zero \
-             only at 1.9 s (Rayleigh 1.1 s); at the full one (R / h = 8) it creeps back from \
-             2.7e-3 m^2 at 0.6 s to 1e-4 m^2 at 3.5 s without swinging through, and the 'period' \
-             comes from late crossings near zero. The same colour-field force oscillates with the \
-             seed solver, whose pressure force has an extra p_i sum_j V_j grad W_ij term; at a free \
-             surface that term is a pressure-proportional surface force. Likely, then, the \
-             colour-field force alone restores too weakly at R / h = 4-8 and the seed's drop swings \
-             on that extra term; not verified."
+            "DFSPH: the deformation <z^2> - (<x^2> + <y^2>)/2 rises to its peak (0.36 s) and decays \
+             without swinging through (1.4e-4 m^2 from 1.2 s on): no oscillation. Not investigated \
+             (issue #14)."
         }
         _ => return None,
     })
