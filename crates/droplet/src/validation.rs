@@ -214,8 +214,11 @@ pub fn known_deviation(
              K_ij add to it. Not calibrated yet (issue #14)."
         }
         ("oscillating_drop", _, _) => {
-            "DFSPH: the deformation <z^2> - (<x^2> + <y^2>)/2 rises to its peak (0.36 s) and decays \
-             without swinging through (1.4e-4 m^2 from 1.2 s on): no oscillation. Not investigated \
+            "DFSPH: the deformation <z^2> - (<x^2> + <y^2>)/2 rises to its peak (0.36 s) and then \
+             oscillates weakly about an offset of 1.4e-4 m^2 (the drop stays prolate; minima near \
+             1.2 and 2.3 s) without crossing zero, so the crossing-based period is undefined. \
+             Without the divergence solve it is the same (offset 1.5e-4 m^2, minima 1.16 and \
+             2.2 s): not that solve's damping. Why the drop keeps a prolate rest shape is open \
              (issue #14)."
         }
         _ => return None,
