@@ -207,11 +207,13 @@ pub fn known_deviation(
              large here. The colour field before it: 17 % short at R / h = 4, 27 % long at R / h = 8."
         }
         ("oscillating_drop", "wcsph", _) => {
-            "With Akinci et al. 2013 the WCSPH drop rings (zero crossings 0.84, 1.47, 2.10 s at the \
-             quick resolution) with a period of about 1.25 s against Rayleigh's 2.22 s: the \
-             effective surface tension is about (2.22 / 1.25)^2 = 3.2 sigma. gamma is derived from \
-             the cohesion's surface energy alone (docs/surface-tension.md); the curvature term and \
-             K_ij add to it. Not calibrated yet (issue #14)."
+            "With Akinci et al. 2013 the WCSPH drop rings, but fast: its first zero crossing comes \
+             at 0.84 s (quick) and 0.83 s (full) against Rayleigh's 1.11 s, the same at both \
+             resolutions, and later crossings come faster still (full: 1.31, 1.67, 2.12 s), which \
+             the reported period averages. At the quick resolution the curvature term does the \
+             restoring (without it the drop does not swing back); at the full one reweighting that \
+             term 8 x changed nothing. gamma is derived from the cohesion's surface energy alone; \
+             its calibration against Rayleigh is open (issue #14, docs/surface-tension.md)."
         }
         ("oscillating_drop", _, _) => {
             "DFSPH: the deformation <z^2> - (<x^2> + <y^2>)/2 rises to its peak (0.36 s) and then \
