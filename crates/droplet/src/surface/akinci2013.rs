@@ -80,6 +80,38 @@ pub fn cohesion_spline(h: Real, r: Real) -> Real {
     }
 }
 
+/// $m\,C(r)/r$ with the constants of [`cohesion_spline`] computed once (the force pass's
+/// form: the cohesion on $i$ is $-\gamma K_{ij}\,x_{ij}\,m C(r)/r$).
+struct CohesionSpline {
+    h: Real,
+    norm: Real,
+    offset: Real,
+}
+
+impl CohesionSpline {
+    fn new(h: Real, mass: Real) -> Self {
+        Self {
+            h,
+            norm: mass * 32.0 / (std::f32::consts::PI * h.powi(9)),
+            offset: h.powi(6) / 64.0,
+        }
+    }
+
+    #[inline(always)]
+    fn over_r(&self, r: Real) -> Real {
+        if r <= 0.0 || r > self.h {
+            return 0.0;
+        }
+        let u = self.h - r;
+        let c = u * u * u * r * r; // (h - r)^3 r^3 / r
+        if 2.0 * r > self.h {
+            self.norm * c
+        } else {
+            self.norm * (2.0 * c - self.offset / r)
+        }
+    }
+}
+
 /// Akinci et al. 2013's adhesion spline $A(r)$ (1/m^3.25 in their units), support $h$,
 /// non-zero for $h/2 < r \le h$.
 #[inline(always)]
@@ -143,24 +175,29 @@ pub fn akinci2013(
     let h = input.support_radius;
     let gamma = akinci_gamma(input.surface_tension, m, rest_density, h);
     let beta = params.adhesion * gamma;
-    (force, is_surface)
+    // The flags from the colour-field normal, then the normals scaled by h (Akinci's n).
+    let threshold2 = threshold * threshold;
+    (&mut normals[..], &mut is_surface[..])
         .into_par_iter()
+        .with_min_len(MIN_LEN)
+        .for_each(|(n, flag)| {
+            *flag = (n.length_squared() > threshold2 && gamma > 0.0) as u8;
+            *n *= h;
+        });
+    let normals: &[Vec3A] = normals;
+    let spline = CohesionSpline::new(h, m);
+    force
+        .par_iter_mut()
         .enumerate()
         .with_min_len(MIN_LEN)
-        .for_each(|(i, (f, flag))| {
-            *flag = (normals[i].length() > threshold && gamma > 0.0) as u8;
-            let (x_i, n_i, rho_i) = (x[i], normals[i] * h, rho[i]);
+        .for_each(|(i, f)| {
+            let (x_i, n_i, rho_i) = (x[i], normals[i], rho[i]);
             let mut a = Vec3A::ZERO;
             for j in input.neighbours.others(i) {
                 let x_ij = x_i - x[j];
-                let r = x_ij.length();
                 let k_ij = 2.0 * rest_density / (rho_i + rho[j]);
-                let cohesion = if r > 0.0 {
-                    x_ij * (m * cohesion_spline(h, r) / r)
-                } else {
-                    Vec3A::ZERO
-                };
-                a -= (cohesion + (n_i - normals[j] * h)) * k_ij;
+                let cohesion = x_ij * spline.over_r(x_ij.length());
+                a -= (cohesion + (n_i - normals[j])) * k_ij;
             }
             a *= gamma;
             if beta > 0.0
@@ -225,6 +262,21 @@ mod tests {
             error < 0.03,
             "lattice {sigma_lattice:.4e}, continuum {sigma:.4e}"
         );
+    }
+
+    #[test]
+    fn the_force_pass_spline_is_m_c_over_r() {
+        let (h, m) = (0.04, 0.008);
+        let s = CohesionSpline::new(h, m);
+        for k in 1..50 {
+            let r = h * k as Real / 48.0;
+            let want = m * cohesion_spline(h, r) / r;
+            assert!(
+                (s.over_r(r) - want).abs() <= 1e-5 * want.abs().max(1e-3),
+                "r = {r}"
+            );
+        }
+        assert_eq!(s.over_r(0.0), 0.0);
     }
 
     #[test]
