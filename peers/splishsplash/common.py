@@ -16,6 +16,7 @@ import json
 import math
 import os
 import shutil
+import sys
 import tempfile
 import time
 
@@ -241,3 +242,20 @@ class DfsphIterations:
             "mean_density_iterations": self.iters / max(1, steps),
             "mean_divergence_iterations": self.iters_v / max(1, steps),
         }
+
+
+def json_stdout():
+    """SPlisHSPlasH logs to the C stdout: point that at stderr and return a writer on the
+    original stdout, which then carries only the script's JSON."""
+    sys.stdout.flush()
+    out = os.fdopen(os.dup(1), "w")
+    os.dup2(2, 1)
+    return out
+
+
+def emit(base, out_dir, json_out, record):
+    """Clean up the simulator and write `record` as one JSON line on `json_out`."""
+    finish(base, out_dir)
+    sys.stdout.flush()
+    json_out.write(json.dumps(record) + "\n")
+    json_out.flush()

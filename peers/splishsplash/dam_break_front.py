@@ -35,10 +35,7 @@ usage: dam_break_front.py [--dt DT] [--nu NU] [--wall-gap SPACINGS]
 """
 
 import argparse
-import json
 import math
-import os
-import sys
 import time
 
 import common
@@ -88,9 +85,7 @@ def main():
     wall_face = 0.5 * scene["RigidBodies"][0]["scale"][0]
 
     # SPlisHSPlasH logs to C stdout: send that to stderr, keep stdout for the JSON
-    sys.stdout.flush()
-    json_out = os.fdopen(os.dup(1), "w")
-    os.dup2(2, 1)
+    json_out = common.json_stdout()
 
     import pysplishsplash as sph  # after the argument check: the import is slow
 
@@ -174,10 +169,7 @@ def main():
         "martin_moyce": table,
         "dam_break_front": [[t, z] for t, z in series],
     }
-    common.finish(base, out_dir)
-    sys.stdout.flush()
-    json_out.write(json.dumps(out) + "\n")
-    json_out.flush()
+    common.emit(base, out_dir, json_out, out)
 
 
 if __name__ == "__main__":

@@ -20,9 +20,6 @@ usage: dam_break_speed.py [--duration S] [--cfl-factor F]
 """
 
 import argparse
-import json
-import os
-import sys
 import time
 
 import common
@@ -48,9 +45,7 @@ def main():
         "RigidBodies": [common.wall_rigid_body(1.0 + 2.0 * 0.75 * SPACING)],
         "FluidBlocks": [block],
     }
-    sys.stdout.flush()
-    json_out = os.fdopen(os.dup(1), "w")
-    os.dup2(2, 1)
+    json_out = common.json_stdout()
     import pysplishsplash as sph  # after the argument check: the import is slow
 
     base, out_dir, _ = common.init_simulator(sph, scene)
@@ -85,10 +80,7 @@ def main():
         "max_density_error_end_pct": 100.0 * max_err,
         "threads": common.threads(),
     }
-    common.finish(base, out_dir)
-    sys.stdout.flush()
-    json_out.write(json.dumps(out) + "\n")
-    json_out.flush()
+    common.emit(base, out_dir, json_out, out)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-//! Point sets shared by the unit tests.
+//! Point sets and prepared simulations shared by the unit tests.
 
 use crate::Real;
 use glam::Vec3A;
@@ -34,4 +34,16 @@ pub fn lattice(n: [usize; 3], spacing: Real) -> Vec<Vec3A> {
         }
     }
     points
+}
+
+/// The simulation of scene `text`, sorted and with densities and neighbour lists, as
+/// the solver and surface tests start from.
+pub fn prepared(text: &str) -> crate::Simulation {
+    let mut sim = crate::scene::Scene::from_toml_str(text, "(test)")
+        .expect("test scene is valid")
+        .build()
+        .expect("test scene builds");
+    sim.sort_particles();
+    sim.compute_densities();
+    sim
 }

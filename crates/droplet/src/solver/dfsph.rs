@@ -539,13 +539,7 @@ mod tests {
              [gravity]\nmode = \"off\"\n[container]\nsize = 2.0\n[[fluid]]\nshape = \"box\"\n\
              min = [-0.08, -0.08, -0.08]\nmax = [0.08, 0.08, 0.08]\n"
         );
-        let mut sim = Scene::from_toml_str(&text, "block")
-            .unwrap()
-            .build()
-            .unwrap();
-        sim.sort_particles();
-        sim.compute_densities();
-        sim
+        crate::test_support::prepared(&text)
     }
 
     fn input(sim: &crate::Simulation) -> DfsphInput<'_> {

@@ -119,20 +119,13 @@ pub fn remove_net_force_per_body(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::Scene;
 
     /// Two 4 x 4 x 4 blocks 0.2 m apart (no pair between them), lists built.
     fn two_blocks() -> crate::Simulation {
         let text = "version = 1\n[simulation]\nparticle_spacing = 0.02\n[gravity]\nmode = \"off\"\n\
              [[fluid]]\nshape = \"box\"\nmin = [-0.2, -0.04, -0.04]\nmax = [-0.12, 0.04, 0.04]\n\
              [[fluid]]\nshape = \"box\"\nmin = [0.1, -0.04, -0.04]\nmax = [0.18, 0.04, 0.04]\n";
-        let mut sim = Scene::from_toml_str(text, "(two blocks)")
-            .unwrap()
-            .build()
-            .unwrap();
-        sim.sort_particles();
-        sim.compute_densities();
-        sim
+        crate::test_support::prepared(text)
     }
 
     #[test]
