@@ -199,9 +199,10 @@ pub fn known_deviation(
              compression. Not a drift: the centre of mass stays within 1e-7 m."
         }
         ("oscillating_drop", "muller2003", _) => {
-            "With Akinci et al. 2013 (the default since issue #14) the quick drop's first zero \
-             crossing falls at 1.10 s (Rayleigh 1.11 s), but the swing is not Rayleigh's: the \
-             trough comes at 2.35 s instead of 1.67 s. The seed's pressure force has an extra \
+            "With Akinci et al. 2013 (the default since issue #14) the quick drop's deformation \
+             first crosses zero at 0.98-1.10 s (Rayleigh 1.11 s) and then lingers near zero, so \
+             the crossings, and the period from them, move with rounding (one build 2.20 s, the \
+             next 1.50 s); the swing is not Rayleigh's. The seed's pressure force has an extra \
              p_i sum_j V_j grad W_ij term, a surface force proportional to the pressure, and \
              Akinci's cohesion keeps the interior at about 1 kPa (stiffness 100), so that term is \
              large here. The colour field before it: 17 % short at R / h = 4, 27 % long at R / h = 8."
