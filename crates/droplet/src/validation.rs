@@ -637,12 +637,22 @@ pub fn oscillating_drop(
     } else {
         f64::INFINITY
     };
-    out.metrics = vec![Metric {
-        name: "mode-2 period (s)".into(),
-        value: period,
-        reference: Some(period_ref),
-        tolerance: Some(0.10),
-    }];
+    out.metrics = vec![
+        Metric {
+            name: "mode-2 period (s)".into(),
+            value: period,
+            reference: Some(period_ref),
+            tolerance: Some(0.10),
+        },
+        // The first half swing alone: robust where later crossings linger near zero or
+        // come faster as the amplitude decays (docs/surface-tension.md).
+        Metric {
+            name: "first zero crossing (s)".into(),
+            value: crossings.first().copied().unwrap_or(f64::INFINITY),
+            reference: Some(0.5 * period_ref),
+            tolerance: Some(0.10),
+        },
+    ];
     out.series.push(Series {
         name: "oscillating_drop_deformation".into(),
         x_label: "time (s)".into(),
