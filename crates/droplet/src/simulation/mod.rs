@@ -1,0 +1,532 @@
+//! The simulation: particle state, parameters, user controls and `step()`.
+//!
+//! Method: Müller, Charypar & Gross, "Particle-Based Fluid Simulation for Interactive
+//! Applications", SCA 2003 — density by summation (poly6), pressure from
+//! `P = k (rho - rho_0)` with the symmetric spiky-gradient force, viscosity with the
+//! viscosity-kernel Laplacian, colour-field surface tension, gravity, symplectic Euler —
+//! in the 3D rotating box of the seed.
+//!
+//! Data layout: structure of arrays, one `Vec` per quantity, all in *slot* order. Every
+//! step the particles are re-sorted by grid cell (counting sort, [`crate::grid`]), so
+//! neighbours are close in memory. `ids[slot]` is the particle's stable id (its index at
+//! creation), used when writing frames in a fixed order.
+//!
+//! Parallelism: every stage is a gather over particles (slot `i` writes only slot `i`),
+//! run with rayon in fixed-size chunks. Neighbour sums run in slot order, so the result is
+//! bit-identical whatever the number of threads.
+
+use crate::Real;
+use crate::boundary::BoundaryParticles;
+use crate::container::CubeBox;
+use crate::grid::{Grid, gather};
+use crate::kernel::CubicSpline;
+use crate::solver::dfsph::{self, DfsphInput, DfsphScratch};
+use crate::solver::{PressureSolver, SolveReport};
+use crate::surface::akinci2013::{self, Akinci2013Params};
+use crate::surface::conserve;
+pub use crate::surface::surface_tension_force;
+use crate::surface::zorilla2020;
+use crate::surface::{SurfaceInput, SurfaceTensionMethod};
+use glam::Vec3A;
+use rayon::prelude::*;
+use std::time::Instant;
+
+pub use crate::neighbours::NeighbourLists;
+use crate::neighbours::{CHUNK, ChunkNeighbours};
+
+mod density;
+mod forces;
+mod params;
+mod report;
+mod step;
+
+pub use forces::equation_of_state;
+pub use params::{GravityMode, Params, ViscosityKernel, default_surface_threshold};
+pub use report::{BlowUp, Frame, StageTimings, StepReport};
+
+/// Per-particle state in slot order, plus reorder scratch. See the module docs.
+#[derive(Clone, Debug, Default)]
+struct Particles {
+    ids: Vec<u32>,
+    x: Vec<Vec3A>,
+    v: Vec<Vec3A>,
+    density: Vec<Real>,
+    pressure: Vec<Real>,
+    /// `m / rho` per particle, the SPH volume used in every neighbour sum.
+    volume: Vec<Real>,
+    /// Accelerations of the force pass. Between steps it doubles as the scratch buffer of
+    /// the reorder (its largest magnitude is kept in `Simulation::max_acceleration` for the
+    /// adaptive time step), which saves 16 bytes per particle.
+    acceleration: Vec<Vec3A>,
+    /// Surface force density of a separate surface stage (N/m^3); empty for the colour
+    /// field, which is fused into the force pass.
+    surface_force: Vec<Vec3A>,
+    /// 1 where the particle received a surface force in the last step.
+    surface_flag: Vec<u8>,
+    /// Neighbour lists recorded by the density pass, one per chunk of `CHUNK` slots.
+    neighbours: Vec<ChunkNeighbours>,
+    scratch_u32: Vec<u32>,
+}
+
+/// A running simulation. Build one with [`crate::scene::Scene::build`] or
+/// [`Simulation::new`].
+#[derive(Clone, Debug)]
+pub struct Simulation {
+    /// Parameters; may be changed between steps.
+    pub params: Params,
+    /// The container; orientation and angular velocity may be changed between steps.
+    pub container: CubeBox,
+    gravity_mode: GravityMode,
+    camera_up: Vec3A,
+    particles: Particles,
+    grid: Grid,
+    step: u64,
+    time: f64,
+    timings: StageTimings,
+    last_report: StepReport,
+    dfsph: DfsphScratch,
+    /// Colour-field normals of the pairwise surface methods (scratch of one step).
+    surface_normals: Vec<Vec3A>,
+    boundary: Option<Box<BoundaryParticles>>,
+    /// Largest |a| of the last step (for the adaptive time step).
+    max_acceleration: Real,
+}
+
+impl Simulation {
+    /// A simulation of the given particles (positions and velocities).
+    pub fn new(
+        params: Params,
+        container: CubeBox,
+        gravity_mode: GravityMode,
+        positions: Vec<Vec3A>,
+        velocities: Vec<Vec3A>,
+    ) -> Self {
+        assert_eq!(positions.len(), velocities.len());
+        let n = positions.len();
+        let particles = Particles {
+            ids: (0..n as u32).collect(),
+            x: positions,
+            v: velocities,
+            density: vec![params.rest_density; n],
+            pressure: vec![0.0; n],
+            volume: vec![params.particle_mass / params.rest_density; n],
+            acceleration: vec![Vec3A::ZERO; n],
+            ..Default::default()
+        };
+        let mut sim = Self {
+            params,
+            container,
+            gravity_mode,
+            camera_up: Vec3A::Y,
+            particles,
+            grid: Grid::default(),
+            step: 0,
+            time: 0.0,
+            timings: StageTimings::default(),
+            last_report: StepReport::default(),
+            dfsph: DfsphScratch::default(),
+            surface_normals: Vec::new(),
+            boundary: None,
+            max_acceleration: 0.0,
+        };
+        // Densities and pressures of the initial state, so frame 0 carries real values.
+        sim.sort_particles();
+        sim.compute_densities();
+        sim
+    }
+
+    /// Sets (or removes) the boundary particles of walls and obstacles
+    /// ([`crate::boundary`]); recomputes the densities of the current state.
+    pub fn set_boundary(&mut self, boundary: Option<BoundaryParticles>) {
+        self.boundary = boundary.filter(|b| !b.is_empty()).map(Box::new);
+        self.sort_particles();
+        self.compute_densities();
+    }
+
+    /// The boundary particles, if any.
+    pub fn boundary(&self) -> Option<&BoundaryParticles> {
+        self.boundary.as_deref()
+    }
+
+    /// Whether DFSPH treats the box walls as half spaces of fluid: yes unless the walls
+    /// are sampled with boundary particles.
+    fn wall_half_spaces(&self) -> bool {
+        self.boundary
+            .as_ref()
+            .is_none_or(|b| b.wall_particles() == 0)
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.particles.x.len()
+    }
+
+    /// Whether there are no particles.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Steps taken so far.
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Accumulated stage timings.
+    pub fn timings(&self) -> StageTimings {
+        self.timings
+    }
+
+    /// Clears the accumulated stage timings (for benchmarks after a warm-up).
+    pub fn reset_timings(&mut self) {
+        self.timings = StageTimings::default();
+    }
+
+    /// The report of the last step.
+    pub fn last_report(&self) -> StepReport {
+        self.last_report
+    }
+
+    /// Positions in slot order (changes every step).
+    pub fn positions(&self) -> &[Vec3A] {
+        &self.particles.x
+    }
+
+    /// Velocities in slot order.
+    pub fn velocities(&self) -> &[Vec3A] {
+        &self.particles.v
+    }
+
+    /// Densities in slot order (kg/m^3).
+    pub fn densities(&self) -> &[Real] {
+        &self.particles.density
+    }
+
+    /// Pressures in slot order (Pa).
+    pub fn pressures(&self) -> &[Real] {
+        &self.particles.pressure
+    }
+
+    /// 1 for the particles that received a surface force in the last step, slot order
+    /// (colour field: `|n| > surface_threshold` and `surface_tension > 0`).
+    pub fn surface_flags(&self) -> &[u8] {
+        &self.particles.surface_flag
+    }
+
+    /// Neighbour lists of the last density pass.
+    pub fn neighbour_lists(&self) -> NeighbourLists<'_> {
+        NeighbourLists::new(&self.particles.neighbours)
+    }
+
+    /// Stable ids in slot order.
+    pub fn ids(&self) -> &[u32] {
+        &self.particles.ids
+    }
+
+    /// Current gravity mode.
+    pub fn gravity_mode(&self) -> GravityMode {
+        self.gravity_mode
+    }
+
+    /// Changes the gravity mode (takes effect at the next step).
+    pub fn set_gravity_mode(&mut self, mode: GravityMode) {
+        self.gravity_mode = mode;
+    }
+
+    /// Sets the camera's up vector, used by [`GravityMode::FollowCamera`]; call it before
+    /// each frame. A zero or non-finite vector is ignored.
+    pub fn set_camera_up(&mut self, up: Vec3A) {
+        // Scaled by its largest component first: the squared length of a vector with
+        // components near 1e20 (or 1e-20) overflows (underflows) in f32.
+        let largest = up.abs().max_element();
+        if up.is_finite() && largest > 0.0 {
+            self.camera_up = (up / largest).normalize();
+        }
+    }
+
+    /// The gravity vector the next step will use (m/s^2).
+    pub fn gravity(&self) -> Vec3A {
+        match self.gravity_mode {
+            GravityMode::Fixed(g) => g,
+            GravityMode::Off => Vec3A::ZERO,
+            GravityMode::FollowCamera { magnitude } => -magnitude * self.camera_up,
+        }
+    }
+
+    /// Total momentum (kg m/s), summed in f64 in slot order.
+    pub fn momentum(&self) -> [f64; 3] {
+        let m = self.params.particle_mass as f64;
+        let mut p = [0.0f64; 3];
+        for v in &self.particles.v {
+            for k in 0..3 {
+                p[k] += m * v[k] as f64;
+            }
+        }
+        p
+    }
+
+    /// Centre of mass (m), in f64.
+    pub fn center_of_mass(&self) -> [f64; 3] {
+        let mut c = [0.0f64; 3];
+        for x in &self.particles.x {
+            for k in 0..3 {
+                c[k] += x[k] as f64;
+            }
+        }
+        let n = self.len().max(1) as f64;
+        c.map(|v| v / n)
+    }
+
+    /// Number of particles outside the container's walls (the box planes, or the first layer
+    /// of wall particles with particle walls); 0 unless something broke.
+    pub fn particles_outside(&self) -> usize {
+        let mut walls = self.container;
+        walls.half_size += self.wall_offset();
+        self.particles
+            .x
+            .iter()
+            .filter(|&&x| !walls.contains(x))
+            .count()
+    }
+
+    /// Where the walls are, outside the box planes (m): the first layer of wall particles
+    /// with boundary-particle walls, else the planes themselves (0).
+    fn wall_offset(&self) -> Real {
+        self.boundary.as_ref().map_or(0.0, |b| b.wall_offset())
+    }
+
+    /// Average number of neighbours per particle (including itself) in the last density
+    /// pass.
+    pub fn average_neighbours(&self) -> f64 {
+        let total: usize = self
+            .particles
+            .neighbours
+            .iter()
+            .map(|c| c.slots.len())
+            .sum();
+        total as f64 / self.len().max(1) as f64
+    }
+
+    /// Bytes of heap memory held by the particle arrays and the grid.
+    pub fn heap_bytes(&self) -> usize {
+        let p = &self.particles;
+        4 * (p.ids.capacity()
+            + p.density.capacity()
+            + p.pressure.capacity()
+            + p.volume.capacity()
+            + p.scratch_u32.capacity())
+            + p.surface_flag.capacity()
+            + 16 * (p.surface_force.capacity()
+                + p.x.capacity()
+                + p.v.capacity()
+                + p.acceleration.capacity())
+            + self.grid.heap_bytes()
+            + self.dfsph.heap_bytes()
+            + self.boundary.as_ref().map_or(0, |b| b.heap_bytes())
+            + 4 * p
+                .neighbours
+                .iter()
+                .map(|c| {
+                    c.slots.capacity()
+                        + c.starts.capacity()
+                        + c.boundary_slots.capacity()
+                        + c.boundary_starts.capacity()
+                })
+                .sum::<usize>()
+    }
+
+    /// A snapshot in id order.
+    pub fn frame(&self) -> Frame {
+        let n = self.len();
+        let p = &self.particles;
+        let mut frame = Frame {
+            step: self.step,
+            time: self.time,
+            positions: vec![[0.0; 3]; n],
+            velocities: vec![[0.0; 3]; n],
+            densities: vec![0.0; n],
+            pressures: vec![0.0; n],
+        };
+        for slot in 0..n {
+            let id = p.ids[slot] as usize;
+            frame.positions[id] = p.x[slot].into();
+            frame.velocities[id] = p.v[slot].into();
+            frame.densities[id] = p.density[slot];
+            frame.pressures[id] = p.pressure[slot];
+        }
+        frame
+    }
+
+    /// Advances the simulation by one time step — the algorithm box of Müller 2003:
+    ///
+    /// 1. neighbourhood: bin into the grid, counting sort, reorder;
+    /// 2. density by summation and pressure from the equation of state;
+    /// 3. forces: pressure, viscosity, colour-field surface tension, gravity;
+    /// 4. symplectic Euler (v, then x), box walls, health checks.
+    pub fn step(&mut self) -> Result<StepReport, BlowUp> {
+        let t0 = Instant::now();
+        self.sort_particles();
+        let t1 = Instant::now();
+        self.compute_densities();
+        let divergence_solve =
+            (self.params.pressure_solver == PressureSolver::Dfsph).then(|| self.solve_divergence());
+        self.adapt_time_step();
+        let t2 = Instant::now();
+        self.compute_surface_forces();
+        let t2s = Instant::now();
+        self.compute_accelerations();
+        let density_solve =
+            (self.params.pressure_solver == PressureSolver::Dfsph).then(|| self.solve_density());
+        let t3 = Instant::now();
+        let result = self.integrate(density_solve, divergence_solve);
+        let t4 = Instant::now();
+        self.timings.grid_and_sort += (t1 - t0).as_secs_f64();
+        self.timings.density += (t2 - t1).as_secs_f64();
+        self.timings.surface_tension += (t2s - t2).as_secs_f64();
+        self.timings.forces += (t3 - t2s).as_secs_f64();
+        self.timings.integration += (t4 - t3).as_secs_f64();
+        result
+    }
+
+    fn dfsph_input(&self) -> DfsphInput<'_> {
+        DfsphInput {
+            x: &self.particles.x,
+            density: &self.particles.density,
+            neighbours: NeighbourLists::new(&self.particles.neighbours),
+            mass: self.params.particle_mass,
+            rest_density: self.params.rest_density,
+            kernel: CubicSpline::new(self.params.support_radius),
+            walls: self.container.frame(),
+            wall_half_spaces: self.wall_half_spaces(),
+            boundary: self.boundary.as_deref(),
+        }
+    }
+
+    /// DFSPH: the factors $\alpha_i$ and the divergence solve on the current velocities.
+    fn solve_divergence(&mut self) -> SolveReport {
+        let mut scratch = std::mem::take(&mut self.dfsph);
+        let mut v = std::mem::take(&mut self.particles.v);
+        let input = self.dfsph_input();
+        dfsph::compute_alpha(&input, &mut scratch);
+        let dt = self.params.time_step;
+        let report =
+            dfsph::divergence_solve(&input, &self.params.iterative, dt, &mut v, &mut scratch);
+        self.particles.v = v;
+        self.dfsph = scratch;
+        report
+    }
+
+    /// DFSPH: constant-density solve on $v^* = v + \Delta t\,a_{non-pressure}$; adds the
+    /// resulting pressure acceleration to `acceleration` and sets $p_i = \rho_i \sum\kappa_i$.
+    fn solve_density(&mut self) -> SolveReport {
+        let dt = self.params.time_step;
+        let mut scratch = std::mem::take(&mut self.dfsph);
+        {
+            let p = &self.particles;
+            scratch.v_star.clear();
+            scratch
+                .v_star
+                .extend(p.v.iter().zip(&p.acceleration).map(|(v, a)| *v + dt * *a));
+        }
+        let report = dfsph::density_solve(
+            &self.dfsph_input(),
+            &self.params.iterative,
+            dt,
+            &mut scratch,
+        );
+        let p = &mut self.particles;
+        (&mut p.acceleration, &mut p.pressure, &p.v, &p.density)
+            .into_par_iter()
+            .zip(
+                scratch
+                    .v_star
+                    .par_iter()
+                    .zip(scratch.pressure_rho2.par_iter()),
+            )
+            .with_min_len(CHUNK)
+            .for_each(|((a, pressure, v, rho), (v_star, q))| {
+                *a = (*v_star - *v) / dt;
+                *pressure = rho * rho * q;
+            });
+        self.dfsph = scratch;
+        report
+    }
+
+    /// Stage 1 of [`Simulation::step`] (public for benchmarks): build the grid and gather
+    /// every per-particle array into cell order.
+    pub fn sort_particles(&mut self) {
+        if let Some(b) = &mut self.boundary {
+            b.update(&self.container);
+        }
+        self.grid
+            .build(&self.particles.x, self.params.support_radius);
+        let perm = self.grid.permutation();
+        let p = &mut self.particles;
+        // The accelerations are recomputed before they are read again.
+        gather(&mut p.x, &mut p.acceleration, perm);
+        gather(&mut p.v, &mut p.acceleration, perm);
+        gather(&mut p.ids, &mut p.scratch_u32, perm);
+        // The volumes are recomputed by the density pass; here they are scratch memory.
+        self.dfsph.reorder(perm, &mut p.volume);
+    }
+
+    /// Stage 2b of [`Simulation::step`] (public for benchmarks): a separate surface
+    /// tension method, if one is selected, fills the surface force density of every slot.
+    pub fn compute_surface_forces(&mut self) {
+        let n = self.len();
+        let p = &mut self.particles;
+        p.surface_flag.resize(n, 0);
+        let method = self.params.surface_tension_method;
+        if method == SurfaceTensionMethod::ColorField {
+            p.surface_force = Vec::new();
+            return;
+        }
+        p.surface_force.resize(n, Vec3A::ZERO);
+        let input = SurfaceInput {
+            positions: &p.x,
+            densities: &p.density,
+            volumes: &p.volume,
+            neighbours: NeighbourLists::new(&p.neighbours),
+            support_radius: self.params.support_radius,
+            particle_mass: self.params.particle_mass,
+            surface_tension: self.params.surface_tension,
+            step: self.step,
+            boundary: self.boundary.as_deref(),
+        };
+        let threshold = self.params.surface_threshold;
+        let (force, flag) = (&mut p.surface_force, &mut p.surface_flag);
+        match method {
+            SurfaceTensionMethod::ColorField => unreachable!("fused into the force pass"),
+            _ if self.params.surface_tension <= 0.0 => {
+                force.fill(Vec3A::ZERO);
+                flag.fill(0);
+            }
+            SurfaceTensionMethod::Zorilla2020 => {
+                zorilla2020::compute_surface_forces(&input, &self.params.zorilla2020, force, flag)
+            }
+            SurfaceTensionMethod::Zorilla2020Conserving => {
+                zorilla2020::compute_surface_forces(&input, &self.params.zorilla2020, force, flag);
+                conserve::remove_net_force_per_body(input.neighbours, input.volumes, flag, force);
+            }
+            SurfaceTensionMethod::ColorFieldConserving => {
+                conserve::color_field_forces(&input, threshold, force, flag);
+                conserve::remove_net_force_per_body(input.neighbours, input.volumes, flag, force);
+            }
+            SurfaceTensionMethod::Akinci2013 => akinci2013::akinci2013(
+                &input,
+                &Akinci2013Params {
+                    adhesion: self.params.adhesion,
+                },
+                self.params.rest_density,
+                threshold,
+                &mut self.surface_normals,
+                force,
+                flag,
+            ),
+        }
+    }
+}

@@ -1,0 +1,94 @@
+//! What a step reports, how a step fails, stage timings, and frames.
+
+use crate::Real;
+use crate::solver::SolveReport;
+
+/// Time spent in each stage, accumulated over steps (seconds).
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct StageTimings {
+    /// Grid build, counting sort and reordering of the particle arrays.
+    pub grid_and_sort: f64,
+    /// Density summation and equation of state.
+    pub density: f64,
+    /// Pressure, viscosity, surface tension and gravity.
+    pub forces: f64,
+    /// A separate surface tension stage (zero for the colour field, which is fused
+    /// into `forces`).
+    pub surface_tension: f64,
+    /// Symplectic Euler, box collisions and health checks.
+    pub integration: f64,
+}
+
+impl StageTimings {
+    /// Sum of all stages (s).
+    pub fn total(&self) -> f64 {
+        self.grid_and_sort + self.density + self.forces + self.surface_tension + self.integration
+    }
+}
+
+/// What one step measured.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepReport {
+    /// Largest particle speed after the step (m/s).
+    pub max_speed: Real,
+    /// Largest relative compression `(rho - rho_0) / rho_0` of any particle at the start
+    /// of the step (expansion is not counted: free-surface particles are legitimately
+    /// below rest density).
+    pub max_density_error: Real,
+    /// Average relative compression over all particles at the start of the step.
+    pub average_density_error: Real,
+    /// The time step used (s).
+    pub time_step: Real,
+    /// The density solve of an iterative solver (DFSPH).
+    pub density_solve: Option<SolveReport>,
+    /// The divergence solve of DFSPH.
+    pub divergence_solve: Option<SolveReport>,
+    /// True if the time step exceeded the CFL bound for this step's speeds.
+    pub cfl_exceeded: bool,
+    /// The CFL bound for this step (s).
+    pub cfl_time_step: Real,
+    /// Fluid particles found inside an obstacle after the position update and put back
+    /// by the safety net (`crate::boundary`); zero when the boundary particles hold.
+    pub boundary_corrections: usize,
+    /// Fluid particles found outside the box after the position update and clamped back
+    /// onto its walls. With `walls = "planes"` the clamp is the wall model, and this counts
+    /// wall contacts; with boundary-particle walls it is a safety net, and zero when the
+    /// boundary particles hold.
+    pub wall_clamps: usize,
+}
+
+/// A step that could not be completed because the state blew up.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error(
+    "simulation blew up at step {step} (t = {time:.6} s): particle {particle} has {what}; \
+     likely cause: {cause}"
+)]
+pub struct BlowUp {
+    /// The step at which it was detected (1-based: the step that produced it).
+    pub step: u64,
+    /// Simulated time (s).
+    pub time: f64,
+    /// Stable id of the first bad particle found.
+    pub particle: u32,
+    /// What is wrong with it.
+    pub what: String,
+    /// The likely cause.
+    pub cause: String,
+}
+
+/// A snapshot of the particles, in id order, ready for writers and viewers.
+#[derive(Clone, Debug, Default)]
+pub struct Frame {
+    /// Step number of the snapshot.
+    pub step: u64,
+    /// Simulated time (s).
+    pub time: f64,
+    /// Positions (m).
+    pub positions: Vec<[f32; 3]>,
+    /// Velocities (m/s).
+    pub velocities: Vec<[f32; 3]>,
+    /// Densities (kg/m^3).
+    pub densities: Vec<f32>,
+    /// Pressures (Pa).
+    pub pressures: Vec<f32>,
+}
