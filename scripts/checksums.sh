@@ -10,11 +10,11 @@ cargo build --release -q -p droplet-cli
 bin=target/release/droplet
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-run() { # name scene steps [extra toml]
-  local name=$1 scene=$2 steps=$3 extra=${4:-}
+run() { # name scene steps [extra toml] [sed expression]
+  local name=$1 scene=$2 steps=$3 extra=${4:-} edit=${5:-}
   local dir=$work/$name
   mkdir -p "$dir"
-  sed "s#meshes/#$PWD/scenes/meshes/#" "scenes/$scene.toml" > "$dir/scene.toml"
+  sed "s#meshes/#$PWD/scenes/meshes/#; $edit" "scenes/$scene.toml" > "$dir/scene.toml"
   printf '%b\n' "$extra" >> "$dir/scene.toml"
   "$bin" run "$dir/scene.toml" --steps "$steps" --every "$steps" --out "$dir/out" --threads 2 >/dev/null 2>&1
   local last
@@ -25,6 +25,8 @@ run seed default 300
 run wcsph dam_break 300 '[solver]\npressure = "wcsph"'
 run dfsph pour_onto_obstacles 300 '[solver]\npressure = "dfsph"'
 run akinci zero_gravity_blob 200
+run color_field zero_gravity_blob 200 '' 's/"akinci2013"/"color_field"/'
+run zorilla zero_gravity_blob 100 '' 's/"akinci2013"/"zorilla2020_conserving"/'
 "$bin" validate --quick --out "$work/validation" --threads 2 >/dev/null 2>&1
 python3 - "$work/validation/results.json" <<'PY'
 import json, sys

@@ -129,7 +129,11 @@ fn peak_rss_bytes() -> Option<f64> {
 
 fn run_case(n: usize, args: &BenchArgs) -> anyhow::Result<CaseResult> {
     let scene = dam_break_scene(n, !args.no_surface_tension, &args.solver, &args.walls)?;
-    let mut sim = scene.build()?;
+    let mut sim = droplet::backend::build(
+        &scene.resolve()?,
+        droplet::BackendKind::Cpu,
+        droplet::Threads::Count(rayon::current_num_threads()),
+    )?;
     for _ in 0..args.warmup {
         sim.step()?;
     }
@@ -150,6 +154,7 @@ fn run_case(n: usize, args: &BenchArgs) -> anyhow::Result<CaseResult> {
     let simulated = sim.time() - time0;
     let per_step = |k: Option<u64>| k.map(|k| k as f64 / args.steps as f64);
     let t = sim.timings();
+    let diagnostics = sim.diagnostics();
     let particles = sim.len();
     let per = |s: f64| s * 1e9 / (particles as f64 * args.steps as f64);
     let threads = rayon::current_num_threads();
@@ -174,8 +179,8 @@ fn run_case(n: usize, args: &BenchArgs) -> anyhow::Result<CaseResult> {
             integration: per(t.integration),
             total: per(t.total()),
         },
-        average_neighbours: sim.average_neighbours(),
-        heap_bytes_per_particle: sim.heap_bytes() as f64 / particles as f64,
+        average_neighbours: diagnostics.average_neighbours,
+        heap_bytes_per_particle: diagnostics.memory_bytes as f64 / particles as f64,
         peak_rss_bytes_per_particle: peak_rss_bytes().map(|b| b / particles as f64),
     })
 }

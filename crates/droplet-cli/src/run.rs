@@ -3,7 +3,7 @@
 use crate::progress::Progress;
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
-use droplet::Simulation;
+use droplet::backend::{self, Backend, BackendKind, Threads};
 use droplet::io;
 use droplet::scene::{OutputFormat, Scene};
 use serde::Serialize;
@@ -120,7 +120,12 @@ fn frame_name(index: u64, format: Format) -> String {
     }
 }
 
-fn write_frame(dir: &Path, index: u64, format: Format, sim: &Simulation) -> anyhow::Result<String> {
+fn write_frame(
+    dir: &Path,
+    index: u64,
+    format: Format,
+    sim: &dyn Backend,
+) -> anyhow::Result<String> {
     let name = frame_name(index, format);
     let path = dir.join(&name);
     let frame = sim.frame();
@@ -300,7 +305,11 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&dir)
         .with_context(|| format!("creating output directory {}", dir.display()))?;
 
-    let mut sim = scene.build()?;
+    let mut sim = backend::build(
+        &scene.resolve()?,
+        BackendKind::Cpu,
+        Threads::Count(rayon::current_num_threads()),
+    )?;
     if args.overwrite {
         earlier.remove(&dir)?;
     }
@@ -328,7 +337,7 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
     let mut progress = Progress::new(total, &label);
     let mut frames = 0u64;
     let mut pvd = Vec::new();
-    let mut save = |sim: &Simulation, frames: &mut u64| -> anyhow::Result<()> {
+    let mut save = |sim: &dyn Backend, frames: &mut u64| -> anyhow::Result<()> {
         if !args.no_frames {
             let name = write_frame(&dir, *frames, format, sim)?;
             if let Some(params) = &mesh_params {
@@ -345,7 +354,7 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
         }
         Ok(())
     };
-    save(&sim, &mut frames)?;
+    save(sim.as_ref(), &mut frames)?;
     let (mut max_density_error, mut max_speed, mut cfl_steps) = (0.0f32, 0.0f32, 0u64);
     let mut stepping = 0.0f64;
     let mut status = "completed".to_string();
@@ -412,7 +421,7 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
             None => k.is_multiple_of(every),
         };
         if frame_due {
-            save(&sim, &mut frames)?;
+            save(sim.as_ref(), &mut frames)?;
         }
         if k.is_multiple_of(20) || k == steps {
             let done = if by_time {
@@ -422,7 +431,7 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
             };
             progress.set(
                 done.min(total),
-                &format!("t={:.3}s dt={:.2e}", sim.time(), sim.params.time_step),
+                &format!("t={:.3}s dt={:.2e}", sim.time(), sim.params().time_step),
             );
         }
     }
@@ -436,7 +445,7 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
         particle_steps_per_second: sim.len() as f64 * sim.step_count() as f64 / stepping.max(1e-12),
         max_density_error,
         max_speed,
-        particles_lost: sim.particles_outside(),
+        particles_lost: sim.diagnostics().particles_outside,
         frames,
         cfl_exceeded_steps: cfl_steps,
         boundary_corrections: corrections,

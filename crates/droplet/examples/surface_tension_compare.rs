@@ -59,7 +59,8 @@ fn simulate(case: &Case, method: SurfaceTensionMethod, sigma_on: bool) -> Run {
         case.scene.gravity_mode(),
         x,
         v,
-    );
+    )
+    .expect("one velocity per position");
     let com0 = sim.center_of_mass();
     let steps = (case.duration / params.time_step as f64).round() as u64;
     let settle_step = (case.settle / params.time_step as f64).round() as u64;

@@ -459,3 +459,63 @@ mod tests {
         }
     }
 }
+
+/// One chunk of `LANES` pairs (i, j) of the force pass, as an extra term reads it: the
+/// neighbour's volume `m_j / rho_j` (zero in unused lanes), `q = max(h^2 - r^2, 0)`,
+/// `r^2`, and `x_i - x_j`.
+#[derive(Clone, Copy, Debug)]
+pub struct LanePair {
+    /// Neighbour volume (m^3), masked.
+    pub volume: wide::f32x4,
+    /// `max(h^2 - r^2, 0)` (m^2).
+    pub q: wide::f32x4,
+    /// Squared distance (m^2).
+    pub r2: wide::f32x4,
+    /// `x_i - x_j` (m).
+    pub dx: wide::f32x4,
+    /// `y_i - y_j` (m).
+    pub dy: wide::f32x4,
+    /// `z_i - z_j` (m).
+    pub dz: wide::f32x4,
+}
+
+/// An extra sum fused into the force pass's loop over the neighbours (the seed's colour
+/// field, `crate::surface::color_field`). `NoTerm` is the pass without one. The pass
+/// accumulates [`PairTerm::add`] over every lane chunk, reduces the lanes with
+/// [`PairTerm::sums`], then adds [`PairTerm::force`] to the particle's force.
+pub trait PairTerm: Sync {
+    /// False for [`NoTerm`]: the pass then skips the term's code.
+    const ACTIVE: bool = true;
+    /// Lane-wise accumulators.
+    type Acc: Copy;
+    /// Reduced sums.
+    type Sums: Copy;
+    /// Accumulators at zero.
+    fn zero(&self) -> Self::Acc;
+    /// Adds one chunk of pairs.
+    fn add(&self, acc: &mut Self::Acc, pairs: &LanePair);
+    /// Reduces the lanes (in a fixed order) and applies the kernel's constant factors.
+    fn sums(&self, acc: Self::Acc) -> Self::Sums;
+    /// The force density (N/m^3) from the sums; sets `flag` to 1 where it acts.
+    fn force(&self, sums: Self::Sums, flag: &mut u8) -> Vec3A;
+}
+
+/// No extra term.
+#[derive(Clone, Copy, Debug)]
+pub struct NoTerm;
+
+impl PairTerm for NoTerm {
+    const ACTIVE: bool = false;
+    type Acc = ();
+    type Sums = ();
+    #[inline(always)]
+    fn zero(&self) {}
+    #[inline(always)]
+    fn add(&self, _: &mut (), _: &LanePair) {}
+    #[inline(always)]
+    fn sums(&self, _: ()) {}
+    #[inline(always)]
+    fn force(&self, _: (), _: &mut u8) -> Vec3A {
+        Vec3A::ZERO
+    }
+}

@@ -17,7 +17,8 @@ pub fn dataset_rows(sim: &Simulation, params: &GroundTruthParams) -> Vec<Row> {
         sim.gravity_mode(),
         sim.positions().to_vec(),
         sim.velocities().to_vec(),
-    );
+    )
+    .expect("one position per velocity");
     let h = fresh.params.support_radius;
     let x = fresh.positions();
     let lists = fresh.neighbour_lists();

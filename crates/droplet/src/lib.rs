@@ -15,6 +15,7 @@
 #![warn(missing_docs)]
 
 pub mod analysis;
+pub mod backend;
 pub mod block;
 pub mod boundary;
 pub mod container;
@@ -24,6 +25,7 @@ pub mod io;
 pub mod kernel;
 pub mod neighbours;
 pub mod scene;
+pub mod setup;
 pub mod simulation;
 pub mod solver;
 pub mod surface;
@@ -34,6 +36,8 @@ pub mod validation;
 /// The floating-point type of the simulation state.
 pub type Real = f32;
 
+pub use backend::{Backend, BackendKind, BuildError, Control, CpuBackend, Threads};
 pub use container::CubeBox;
 pub use scene::Scene;
+pub use setup::Setup;
 pub use simulation::{BlowUp, Frame, GravityMode, Params, Simulation, StepReport};

@@ -9,6 +9,7 @@
 
 use crate::Real;
 use crate::container::CubeBox;
+use crate::setup::{BoundarySetup, Setup};
 use crate::simulation::{GravityMode, Params, Simulation, ViscosityKernel};
 use glam::{Quat, Vec3A};
 use serde::Deserialize;
@@ -1010,8 +1011,9 @@ impl Scene {
             .unwrap_or(s.pressure != crate::solver::PressureSolver::Muller2003)
     }
 
-    /// Builds the simulation.
-    pub fn build(&self) -> Result<Simulation, SceneError> {
+    /// Resolves the scene into the backend-neutral [`Setup`]: samples the fluid blocks
+    /// (dropping particles inside obstacles) and describes the boundary particles.
+    pub fn resolve(&self) -> Result<Setup, SceneError> {
         let (mut x, mut v) = self.sample_particles();
         let container = self.container();
         let solids = self.solids()?;
@@ -1041,12 +1043,11 @@ impl Scene {
                 format!("particle {i} at {} lies outside the container", x[i]),
             ));
         }
-        let mut sim = Simulation::new(self.params(), container, self.gravity_mode(), x, v);
+        let params = self.params();
+        let mut setup = Setup::new(params, container, self.gravity_mode(), x, v);
         let b = &self.file.boundary;
         if b.walls == crate::boundary::WallModel::Particles || !solids.is_empty() {
-            let params = sim.params;
-            sim.set_boundary(Some(crate::boundary::BoundaryParticles::new(
-                &container,
+            setup = setup.with_boundary(BoundarySetup::new(
                 b.walls,
                 solids,
                 crate::boundary::Sampling {
@@ -1056,9 +1057,16 @@ impl Scene {
                     fluid_volume: params.particle_mass / params.rest_density,
                     kernel: params.density_kernel,
                 },
-            )));
+            ));
         }
-        Ok(sim)
+        Ok(setup)
+    }
+
+    /// Builds the CPU engine directly (front ends use [`Scene::resolve`] and
+    /// [`crate::backend::build`]).
+    pub fn build(&self) -> Result<Simulation, SceneError> {
+        Simulation::from_setup(&self.resolve()?)
+            .map_err(|e| self.error("simulation", e.to_string()))
     }
 
     /// Number of steps between frames for `output.frames_per_second` (at least 1).

@@ -599,7 +599,8 @@ pub fn oscillating_drop(
         scene.gravity_mode(),
         x,
         v,
-    );
+    )
+    .expect("one velocity per sampled particle");
     let mut simulated = Vec::new();
     let result = run_until(&mut sim, periods * period_ref, |s| {
         if s.step_count() % 20 == 0 {

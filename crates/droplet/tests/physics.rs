@@ -28,6 +28,7 @@ fn free_blob(viscosity: f32) -> Simulation {
         }
     }
     Simulation::new(s.params(), s.container(), s.gravity_mode(), x, v)
+        .expect("one velocity per position")
 }
 
 #[test]

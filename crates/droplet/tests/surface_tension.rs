@@ -23,6 +23,7 @@ fn zorilla(text: &str) -> Simulation {
     params.surface_tension_method = SurfaceTensionMethod::Zorilla2020;
     let (x, v) = s.sample_particles();
     Simulation::new(params, s.container(), s.gravity_mode(), x, v)
+        .expect("one velocity per position")
 }
 
 /// Zero gravity, stiffness 100, viscosity 10 (the shipped blob's material).
@@ -146,7 +147,8 @@ fn only_surface_particles_get_a_force_and_it_points_inwards() {
         sim.gravity_mode(),
         x.to_vec(),
         sim.velocities().to_vec(),
-    );
+    )
+    .expect("one velocity per position");
     let vol: Vec<f32> = fresh
         .densities()
         .iter()

@@ -3,12 +3,13 @@
 
 use super::{Params, Simulation, ViscosityKernel};
 use crate::Real;
-use crate::block::{LANES, gather_lanes, gather_scalars};
+use crate::block::{LANES, LanePair, NoTerm, PairTerm, gather_lanes, gather_scalars};
 use crate::boundary::BoundaryParticles;
 use crate::kernel::{Poly6, Spiky, Viscosity};
 use crate::neighbours::CHUNK;
 use crate::solver::PressureSolver;
-use crate::surface::{SurfaceTensionMethod, surface_tension_force};
+use crate::surface::SurfaceModel;
+use crate::surface::color_field::ColorFieldTerm;
 use glam::Vec3A;
 use rayon::prelude::*;
 
@@ -17,6 +18,21 @@ impl Simulation {
     /// accelerations from pressure, viscosity, surface tension and gravity, in
     /// one pass over the neighbours.
     pub fn compute_accelerations(&mut self) {
+        let h = self.params.support_radius;
+        let (sigma, threshold) = (self.params.surface_tension, self.params.surface_threshold);
+        match self.surface.model {
+            SurfaceModel::Fused if sigma > 0.0 => self.force_pass(
+                &ColorFieldTerm::new(h, sigma, threshold),
+                SurfaceSource::Fused,
+            ),
+            SurfaceModel::Fused => self.force_pass(&NoTerm, SurfaceSource::Fused),
+            SurfaceModel::Stage(_) => self.force_pass(&NoTerm, SurfaceSource::Stage),
+        }
+    }
+
+    /// The force pass with the fused term `term`; `surface` says where the surface force
+    /// comes from.
+    fn force_pass<T: PairTerm>(&mut self, term: &T, surface: SurfaceSource) {
         let n = self.len();
         let gravity = self.gravity();
         let p = &mut self.particles;
@@ -29,8 +45,6 @@ impl Simulation {
             gravity,
         };
         p.surface_flag.resize(n, 0);
-        let separate_surface =
-            self.params.surface_tension_method != SurfaceTensionMethod::ColorField;
         let (x, v, pressure, volume, density) = (&p.x, &p.v, &p.pressure, &p.volume, &p.density);
         let surface_force = &p.surface_force;
         let boundary = self.boundary.as_deref();
@@ -43,12 +57,23 @@ impl Simulation {
                 for (k, (a, flag)) in acc.iter_mut().zip(flags.iter_mut()).enumerate() {
                     let i = c * CHUNK + k;
                     let list = &lists.slots[lists.starts[k] as usize..lists.starts[k + 1] as usize];
-                    if separate_surface {
-                        *a = ctx.acceleration(i, list, x, v, pressure, volume, density, None)
-                            + surface_force[i] / density[i];
-                    } else {
-                        *a = ctx.acceleration(i, list, x, v, pressure, volume, density, Some(flag));
-                    }
+                    *a = match surface {
+                        SurfaceSource::Stage => {
+                            ctx.acceleration(i, list, x, v, pressure, volume, density, term, None)
+                                + surface_force[i] / density[i]
+                        }
+                        SurfaceSource::Fused => ctx.acceleration(
+                            i,
+                            list,
+                            x,
+                            v,
+                            pressure,
+                            volume,
+                            density,
+                            term,
+                            Some(flag),
+                        ),
+                    };
                     if let Some(b) = boundary {
                         let near = &lists.boundary_slots[lists.boundary_starts[k] as usize
                             ..lists.boundary_starts[k + 1] as usize];
@@ -66,6 +91,15 @@ impl Simulation {
                 }
             });
     }
+}
+
+/// Where the force pass takes the surface force from.
+#[derive(Clone, Copy, Debug)]
+enum SurfaceSource {
+    /// The fused term (it sets the surface flags).
+    Fused,
+    /// The surface stage's force density (the stage set the flags).
+    Stage,
 }
 
 /// The equation of state of Müller 2003, eq. (12): $p = k(\rho - \rho_0)$.
@@ -112,7 +146,7 @@ impl ForceContext {
     /// `LANES` at a time, gathered into SIMD lanes and summed lane-wise.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn acceleration(
+    fn acceleration<T: PairTerm>(
         &self,
         i: usize,
         neighbours: &[u32],
@@ -121,6 +155,7 @@ impl ForceContext {
         pressure: &[Real],
         volume: &[Real],
         density: &[Real],
+        term: &T,
         surface_flag: Option<&mut u8>,
     ) -> Vec3A {
         let x_i = x[i];
@@ -138,34 +173,21 @@ impl ForceContext {
             rho_i: density[i],
             density,
         };
-        let with_tension = self.params.surface_tension > 0.0 && surface_flag.is_some();
         let tait = self.params.pressure_solver == PressureSolver::Wcsph;
         let poly6_viscosity = self.params.viscosity_kernel == ViscosityKernel::Poly6;
-        let sums = match (with_tension, poly6_viscosity, tait) {
-            (false, false, false) => self.lane_sums::<false, false, false>(&n),
-            (true, false, false) => self.lane_sums::<true, false, false>(&n),
-            (false, true, false) => self.lane_sums::<false, true, false>(&n),
-            (true, true, false) => self.lane_sums::<true, true, false>(&n),
-            (false, false, true) => self.lane_sums::<false, false, true>(&n),
-            (true, false, true) => self.lane_sums::<true, false, true>(&n),
-            (false, true, true) => self.lane_sums::<false, true, true>(&n),
-            (true, true, true) => self.lane_sums::<true, true, true>(&n),
+        let (sums, term_sums) = match (poly6_viscosity, tait) {
+            (false, false) => self.lane_sums::<T, false, false>(&n, term),
+            (true, false) => self.lane_sums::<T, true, false>(&n, term),
+            (false, true) => self.lane_sums::<T, false, true>(&n, term),
+            (true, true) => self.lane_sums::<T, true, true>(&n, term),
         };
         let f_pressure = Vec3A::new(sums[0], sums[1], sums[2]);
         let f_viscosity = Vec3A::new(sums[3], sums[4], sums[5]);
         let mut force = f_pressure + self.params.viscosity * f_viscosity;
         if let Some(flag) = surface_flag {
             *flag = 0;
-            if with_tension {
-                let normal = Vec3A::new(sums[6], sums[7], sums[8]);
-                let f = surface_tension_force(
-                    normal,
-                    sums[9],
-                    self.params.surface_tension,
-                    self.params.surface_threshold,
-                );
-                *flag = (f != Vec3A::ZERO) as u8;
-                force += f;
+            if T::ACTIVE {
+                force += term.force(term_sums, flag);
             }
         }
         force / density[i] + self.gravity
@@ -209,13 +231,14 @@ impl ForceContext {
     }
 
     /// The neighbour sums of [`ForceContext::acceleration`], lane-wise:
-    /// `[f_p (3), sum V (v_j - v_i) lap W (3), n (3), lap C]`. Lanes are reduced in a fixed
-    /// order, so the result does not depend on the thread count.
+    /// `[f_p (3), sum V (v_j - v_i) lap W (3)]` and the fused term's sums. Lanes are reduced
+    /// in a fixed order, so the result does not depend on the thread count.
     #[inline(always)]
-    fn lane_sums<const TENSION: bool, const POLY6_VISCOSITY: bool, const TAIT: bool>(
+    fn lane_sums<T: PairTerm, const POLY6_VISCOSITY: bool, const TAIT: bool>(
         &self,
         nb: &Neighbourhood,
-    ) -> [Real; 10] {
+        term: &T,
+    ) -> ([Real; 6], T::Sums) {
         use wide::f32x4;
         let h = self.params.support_radius;
         let (hv, h2v) = (f32x4::splat(h), f32x4::splat(h * h));
@@ -226,7 +249,8 @@ impl ForceContext {
         // position and velocity and the constants did not fit in 16 SSE registers).
         let (three_h2, seven) = (f32x4::splat(3.0 * h * h), f32x4::splat(7.0));
         let r_min = f32x4::splat(1e-6 * h);
-        let mut acc = [zero; 10];
+        let mut acc = [zero; 6];
+        let mut term_acc = term.zero();
         let (xi, yi, zi) = (
             f32x4::splat(nb.x_i.x),
             f32x4::splat(nb.x_i.y),
@@ -300,13 +324,16 @@ impl ForceContext {
                 acc[3] += w_v * dvx;
                 acc[4] += w_v * dvy;
                 acc[5] += w_v * dvz;
-                if TENSION {
-                    let gq = vol * q;
-                    let w_n = gq * q;
-                    acc[6] += w_n * dx;
-                    acc[7] += w_n * dy;
-                    acc[8] += w_n * dz;
-                    acc[9] += gq * (three_h2 - seven * r2);
+                if T::ACTIVE {
+                    let pairs = LanePair {
+                        volume: vol,
+                        q,
+                        r2,
+                        dx,
+                        dy,
+                        dz,
+                    };
+                    term.add(&mut term_acc, &pairs);
                 }
             }};
         }
@@ -340,16 +367,12 @@ impl ForceContext {
             viscosity_factor,
             viscosity_factor,
             viscosity_factor,
-            poly6_grad,
-            poly6_grad,
-            poly6_grad,
-            poly6_grad,
         ];
-        let mut sums = [0.0; 10];
+        let mut sums = [0.0; 6];
         for ((sum, lanes), factor) in sums.iter_mut().zip(acc).zip(factors) {
             *sum = factor * lanes.reduce_add();
         }
-        sums
+        (sums, term.sums(term_acc))
     }
 }
 
@@ -361,18 +384,6 @@ mod tests {
     fn equation_of_state_is_linear_in_the_density_excess() {
         assert_eq!(equation_of_state(1010.0, 1000.0, 50.0), 500.0);
         assert_eq!(equation_of_state(990.0, 1000.0, 50.0), -500.0);
-    }
-
-    #[test]
-    fn surface_force_follows_the_normal_and_the_threshold() {
-        // n = (0, 30, 0) (1/m), lap C = -2000 (1/m^2), sigma = 0.5:
-        // kappa = 2000 / 30, f = 0.5 * kappa * n = (0, 1000, 0).
-        let f = surface_tension_force(Vec3A::new(0.0, 30.0, 0.0), -2000.0, 0.5, 10.0);
-        assert!((f - Vec3A::new(0.0, 1000.0, 0.0)).length() < 1e-3, "{f}");
-        assert_eq!(
-            surface_tension_force(Vec3A::new(0.0, 5.0, 0.0), -2000.0, 0.5, 10.0),
-            Vec3A::ZERO
-        );
     }
 
     /// The neighbour sums of one particle computed term by term from `kernel.rs`, in f64:
@@ -426,6 +437,10 @@ mod tests {
         (out, magnitude)
     }
 
+    fn split((sums, colour): ([Real; 6], [Real; 4])) -> ([Real; 6], Option<[Real; 4]>) {
+        (sums, Some(colour))
+    }
+
     /// Every SIMD variant of the force pass (surface tension on/off, poly6 or Müller
     /// viscosity Laplacian, seed or Tait pressure) against [`scalar_sums`] on random
     /// neighbourhoods of 1 to 70 neighbours (whole and partial lane chunks, some beyond
@@ -474,16 +489,24 @@ mod tests {
             for variant in 0..8 {
                 let (tension, poly6_visc, tait) =
                     (variant & 1 == 1, variant & 2 == 2, variant & 4 == 4);
-                let simd = match variant {
-                    0 => ctx.lane_sums::<false, false, false>(&nb),
-                    1 => ctx.lane_sums::<true, false, false>(&nb),
-                    2 => ctx.lane_sums::<false, true, false>(&nb),
-                    3 => ctx.lane_sums::<true, true, false>(&nb),
-                    4 => ctx.lane_sums::<false, false, true>(&nb),
-                    5 => ctx.lane_sums::<true, false, true>(&nb),
-                    6 => ctx.lane_sums::<false, true, true>(&nb),
-                    _ => ctx.lane_sums::<true, true, true>(&nb),
+                let term = ColorFieldTerm::new(h, 1.0, 0.0);
+                let (simd, colour) = match variant {
+                    0 => (ctx.lane_sums::<NoTerm, false, false>(&nb, &NoTerm).0, None),
+                    2 => (ctx.lane_sums::<NoTerm, true, false>(&nb, &NoTerm).0, None),
+                    4 => (ctx.lane_sums::<NoTerm, false, true>(&nb, &NoTerm).0, None),
+                    6 => (ctx.lane_sums::<NoTerm, true, true>(&nb, &NoTerm).0, None),
+                    1 => split(ctx.lane_sums::<_, false, false>(&nb, &term)),
+                    3 => split(ctx.lane_sums::<_, true, false>(&nb, &term)),
+                    5 => split(ctx.lane_sums::<_, false, true>(&nb, &term)),
+                    _ => split(ctx.lane_sums::<_, true, true>(&nb, &term)),
                 };
+                assert_eq!(colour.is_some(), tension);
+                let mut all = [0.0; 10];
+                all[..6].copy_from_slice(&simd);
+                if let Some(c) = colour {
+                    all[6..].copy_from_slice(&c);
+                }
+                let simd = all;
                 let (reference, magnitude) = scalar_sums(&ctx, &nb, tait, poly6_visc);
                 let components = if tension { 10 } else { 6 };
                 for k in 0..components {
@@ -495,9 +518,6 @@ mod tests {
                         simd[k],
                         reference[k]
                     );
-                }
-                if !tension {
-                    assert_eq!(&simd[6..], &[0.0; 4], "no colour sums without tension");
                 }
             }
         }

@@ -16,17 +16,16 @@
 //! bit-identical whatever the number of threads.
 
 use crate::Real;
-use crate::boundary::BoundaryParticles;
+use crate::backend::BuildError;
+use crate::boundary::{BoundaryParticles, WallModel};
 use crate::container::CubeBox;
 use crate::grid::{Grid, gather};
 use crate::kernel::CubicSpline;
+use crate::setup::Setup;
 use crate::solver::dfsph::{self, DfsphInput, DfsphScratch};
 use crate::solver::{PressureSolver, SolveReport};
-use crate::surface::akinci2013::{self, Akinci2013Params};
-use crate::surface::conserve;
 pub use crate::surface::surface_tension_force;
-use crate::surface::zorilla2020;
-use crate::surface::{SurfaceInput, SurfaceTensionMethod};
+use crate::surface::{ChosenSurfaceMethod, SurfaceInput, SurfaceModel, SurfaceSettings};
 use glam::Vec3A;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -85,23 +84,51 @@ pub struct Simulation {
     timings: StageTimings,
     last_report: StepReport,
     dfsph: DfsphScratch,
-    /// Colour-field normals of the pairwise surface methods (scratch of one step).
-    surface_normals: Vec<Vec3A>,
+    /// The surface-tension method, chosen from `params.surface_tension_method` (chosen
+    /// again at the start of a step after the parameter changed).
+    surface: ChosenSurfaceMethod,
     boundary: Option<Box<BoundaryParticles>>,
     /// Largest |a| of the last step (for the adaptive time step).
     max_acceleration: Real,
 }
 
 impl Simulation {
-    /// A simulation of the given particles (positions and velocities).
+    /// The CPU engine for `setup` (front ends build it through [`crate::backend`]).
+    pub fn from_setup(setup: &Setup) -> Result<Self, BuildError> {
+        let mut sim = Self::new(
+            setup.params,
+            setup.container,
+            setup.gravity,
+            setup.positions.clone(),
+            setup.velocities.clone(),
+        )?;
+        if let Some(b) = &setup.boundary {
+            sim.set_boundary(Some(BoundaryParticles::new(
+                &setup.container,
+                b.walls,
+                b.solids.clone(),
+                b.sampling,
+            )));
+        }
+        Ok(sim)
+    }
+
+    /// A simulation of the given particles (positions and velocities), without boundary
+    /// particles (see [`Simulation::set_boundary`]).
     pub fn new(
         params: Params,
         container: CubeBox,
         gravity_mode: GravityMode,
         positions: Vec<Vec3A>,
         velocities: Vec<Vec3A>,
-    ) -> Self {
-        assert_eq!(positions.len(), velocities.len());
+    ) -> Result<Self, BuildError> {
+        if positions.len() != velocities.len() {
+            return Err(BuildError::InvalidSetup(format!(
+                "{} positions but {} velocities",
+                positions.len(),
+                velocities.len()
+            )));
+        }
         let n = positions.len();
         let particles = Particles {
             ids: (0..n as u32).collect(),
@@ -125,14 +152,14 @@ impl Simulation {
             timings: StageTimings::default(),
             last_report: StepReport::default(),
             dfsph: DfsphScratch::default(),
-            surface_normals: Vec::new(),
+            surface: ChosenSurfaceMethod::new(params.surface_tension_method),
             boundary: None,
             max_acceleration: 0.0,
         };
         // Densities and pressures of the initial state, so frame 0 carries real values.
         sim.sort_particles();
         sim.compute_densities();
-        sim
+        Ok(sim)
     }
 
     /// Sets (or removes) the boundary particles of walls and obstacles
@@ -141,6 +168,15 @@ impl Simulation {
         self.boundary = boundary.filter(|b| !b.is_empty()).map(Box::new);
         self.sort_particles();
         self.compute_densities();
+    }
+
+    /// How the box walls are modelled.
+    pub fn wall_model(&self) -> WallModel {
+        if self.wall_half_spaces() {
+            WallModel::Planes
+        } else {
+            WallModel::Particles
+        }
     }
 
     /// The boundary particles, if any.
@@ -326,6 +362,10 @@ impl Simulation {
                 + p.acceleration.capacity())
             + self.grid.heap_bytes()
             + self.dfsph.heap_bytes()
+            + match &self.surface.model {
+                SurfaceModel::Stage(stage) => stage.heap_bytes(),
+                SurfaceModel::Fused => 0,
+            }
             + self.boundary.as_ref().map_or(0, |b| b.heap_bytes())
             + 4 * p
                 .neighbours
@@ -474,18 +514,27 @@ impl Simulation {
         self.dfsph.reorder(perm, &mut p.volume);
     }
 
-    /// Stage 2b of [`Simulation::step`] (public for benchmarks): a separate surface
-    /// tension method, if one is selected, fills the surface force density of every slot.
+    /// Stage 2b of [`Simulation::step`] (public for benchmarks): a surface-tension method
+    /// that runs as a stage of its own fills the surface force density of every slot.
     pub fn compute_surface_forces(&mut self) {
+        if self.surface.method != self.params.surface_tension_method {
+            self.surface = ChosenSurfaceMethod::new(self.params.surface_tension_method);
+        }
         let n = self.len();
         let p = &mut self.particles;
         p.surface_flag.resize(n, 0);
-        let method = self.params.surface_tension_method;
-        if method == SurfaceTensionMethod::ColorField {
+        let SurfaceModel::Stage(stage) = &mut self.surface.model else {
+            // Fused into the force pass.
             p.surface_force = Vec::new();
             return;
-        }
+        };
         p.surface_force.resize(n, Vec3A::ZERO);
+        let (force, flag) = (&mut p.surface_force, &mut p.surface_flag);
+        if self.params.surface_tension <= 0.0 {
+            force.fill(Vec3A::ZERO);
+            flag.fill(0);
+            return;
+        }
         let input = SurfaceInput {
             positions: &p.x,
             densities: &p.density,
@@ -497,36 +546,12 @@ impl Simulation {
             step: self.step,
             boundary: self.boundary.as_deref(),
         };
-        let threshold = self.params.surface_threshold;
-        let (force, flag) = (&mut p.surface_force, &mut p.surface_flag);
-        match method {
-            SurfaceTensionMethod::ColorField => unreachable!("fused into the force pass"),
-            _ if self.params.surface_tension <= 0.0 => {
-                force.fill(Vec3A::ZERO);
-                flag.fill(0);
-            }
-            SurfaceTensionMethod::Zorilla2020 => {
-                zorilla2020::compute_surface_forces(&input, &self.params.zorilla2020, force, flag)
-            }
-            SurfaceTensionMethod::Zorilla2020Conserving => {
-                zorilla2020::compute_surface_forces(&input, &self.params.zorilla2020, force, flag);
-                conserve::remove_net_force_per_body(input.neighbours, input.volumes, flag, force);
-            }
-            SurfaceTensionMethod::ColorFieldConserving => {
-                conserve::color_field_forces(&input, threshold, force, flag);
-                conserve::remove_net_force_per_body(input.neighbours, input.volumes, flag, force);
-            }
-            SurfaceTensionMethod::Akinci2013 => akinci2013::akinci2013(
-                &input,
-                &Akinci2013Params {
-                    adhesion: self.params.adhesion,
-                },
-                self.params.rest_density,
-                threshold,
-                &mut self.surface_normals,
-                force,
-                flag,
-            ),
-        }
+        let settings = SurfaceSettings {
+            threshold: self.params.surface_threshold,
+            rest_density: self.params.rest_density,
+            adhesion: self.params.adhesion,
+            zorilla2020: &self.params.zorilla2020,
+        };
+        stage.compute(&input, &settings, force, flag);
     }
 }

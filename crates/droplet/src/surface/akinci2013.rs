@@ -159,6 +159,38 @@ pub fn cohesion_surface_energy(mass: Real, rest_density: Real, h: Real) -> Real 
     (-std::f64::consts::PI * nu * nu / 2.0 * integral) as Real
 }
 
+/// akinci2013 as a surface stage; keeps the colour-field normals between steps.
+#[derive(Debug, Default)]
+pub struct Akinci2013Stage {
+    normals: Vec<Vec3A>,
+}
+
+impl super::SurfaceStage for Akinci2013Stage {
+    fn compute(
+        &mut self,
+        input: &SurfaceInput,
+        settings: &super::SurfaceSettings,
+        force: &mut [Vec3A],
+        flag: &mut [u8],
+    ) {
+        akinci2013(
+            input,
+            &Akinci2013Params {
+                adhesion: settings.adhesion,
+            },
+            settings.rest_density,
+            settings.threshold,
+            &mut self.normals,
+            force,
+            flag,
+        );
+    }
+
+    fn heap_bytes(&self) -> usize {
+        16 * self.normals.capacity()
+    }
+}
+
 /// Akinci et al. 2013 (see the module docs): fills `force` (N/m^3) and `is_surface`;
 /// `normals` is scratch.
 pub fn akinci2013(

@@ -17,6 +17,23 @@ use crate::neighbours::NeighbourLists;
 use glam::Vec3A;
 use rayon::prelude::*;
 
+/// The seed's colour field as a stage, each body's net force removed.
+#[derive(Debug)]
+pub struct ConservingColorField;
+
+impl super::SurfaceStage for ConservingColorField {
+    fn compute(
+        &mut self,
+        input: &SurfaceInput,
+        settings: &super::SurfaceSettings,
+        force: &mut [Vec3A],
+        flag: &mut [u8],
+    ) {
+        color_field_forces(input, settings.threshold, force, flag);
+        remove_net_force_per_body(input.neighbours, input.volumes, flag, force);
+    }
+}
+
 /// The seed's colour-field force density (Müller 2003 eqs. 15-19, as the fused force pass
 /// computes it) as a separate stage, so that it can be corrected: fills `force` (N/m^3)
 /// and `is_surface` (1 where it acts).

@@ -1,14 +1,21 @@
-//! Surface tension methods other than the seed's colour field (which is fused into the
-//! force pass of [`crate::simulation`]).
+//! Surface tension methods. [`SurfaceTensionMethod::model`] chooses, with one exhaustive
+//! match, how the engine runs a method ([`SurfaceModel`]):
 //!
-//! A method here runs as its own stage after the density pass: it reads the particle
-//! state and the neighbour lists through [`SurfaceInput`] and writes a surface force
-//! *density* (N/m^3, divided by the density in the force pass) and a surface flag per
-//! slot.
+//! - as a [`SurfaceStage`], its own stage after the density pass: it reads the particle
+//!   state and the neighbour lists through [`SurfaceInput`] and writes a surface force
+//!   *density* (N/m^3, divided by the density in the force pass) and a surface flag per
+//!   slot (akinci2013, zorilla2020, the conserving variants);
+//! - fused into the force pass as a [`crate::block::PairTerm`]: the seed's colour field
+//!   ([`color_field`]), whose sums share the force pass's loop over the neighbours.
+//!
+//! Adding a method: docs/adding-a-method.md.
 
 pub mod akinci2013;
 pub mod classifier;
+pub mod color_field;
 pub mod conserve;
+#[cfg(test)]
+mod example_method;
 pub mod ground_truth;
 pub mod halton;
 pub mod zorilla2020;
@@ -36,6 +43,112 @@ pub enum SurfaceTensionMethod {
     /// boundary particles; conserves momentum ([`akinci2013`]). Default.
     #[default]
     Akinci2013,
+    /// A test-only method (`example_method.rs`): shows, and tests, what adding a method
+    /// takes (docs/adding-a-method.md).
+    #[cfg(test)]
+    ExamplePairwise,
+}
+
+impl SurfaceTensionMethod {
+    /// Every method a user can choose.
+    pub const ALL: [Self; 5] = [
+        Self::Akinci2013,
+        Self::ColorField,
+        Self::ColorFieldConserving,
+        Self::Zorilla2020,
+        Self::Zorilla2020Conserving,
+    ];
+}
+
+impl SurfaceTensionMethod {
+    /// How the engine runs this method: the one place a method is chosen.
+    pub fn model(self) -> SurfaceModel {
+        match self {
+            Self::ColorField => SurfaceModel::Fused,
+            Self::ColorFieldConserving => {
+                SurfaceModel::Stage(Box::new(conserve::ConservingColorField))
+            }
+            Self::Zorilla2020 => SurfaceModel::Stage(Box::new(zorilla2020::Zorilla2020Stage {
+                conserving: false,
+            })),
+            Self::Zorilla2020Conserving => {
+                SurfaceModel::Stage(Box::new(zorilla2020::Zorilla2020Stage { conserving: true }))
+            }
+            Self::Akinci2013 => SurfaceModel::Stage(Box::<akinci2013::Akinci2013Stage>::default()),
+            #[cfg(test)]
+            Self::ExamplePairwise => SurfaceModel::Stage(Box::new(example_method::ExamplePairwise)),
+        }
+    }
+}
+
+/// How the engine runs a surface-tension method ([`SurfaceTensionMethod::model`]). A clone
+/// is the method chosen afresh (stages hold only scratch memory between steps).
+#[derive(Debug)]
+pub enum SurfaceModel {
+    /// The seed's colour field, summed inside the force pass
+    /// ([`color_field::ColorFieldTerm`]).
+    Fused,
+    /// A stage of its own before the force pass.
+    Stage(Box<dyn SurfaceStage>),
+}
+
+/// The surface-tension method a simulation runs, chosen from its
+/// [`SurfaceTensionMethod`].
+#[derive(Debug)]
+pub struct ChosenSurfaceMethod {
+    /// The method.
+    pub method: SurfaceTensionMethod,
+    /// How it runs.
+    pub model: SurfaceModel,
+}
+
+impl ChosenSurfaceMethod {
+    /// Chooses `method` ([`SurfaceTensionMethod::model`]).
+    pub fn new(method: SurfaceTensionMethod) -> Self {
+        Self {
+            method,
+            model: method.model(),
+        }
+    }
+}
+
+impl Clone for ChosenSurfaceMethod {
+    fn clone(&self) -> Self {
+        Self::new(self.method)
+    }
+}
+
+/// A surface-tension method that runs as its own stage: fills a surface force density
+/// (N/m^3) and a flag (1 where the force acts) for every slot. Implementations keep their
+/// scratch memory between steps.
+pub trait SurfaceStage: Send + Sync + std::fmt::Debug {
+    /// Computes `force` and `flag` (both of the input's length) for the current state.
+    fn compute(
+        &mut self,
+        input: &SurfaceInput,
+        settings: &SurfaceSettings,
+        force: &mut [Vec3A],
+        flag: &mut [u8],
+    );
+
+    /// Heap memory held between steps (bytes).
+    fn heap_bytes(&self) -> usize {
+        0
+    }
+}
+
+/// The surface-tension parameters a stage reads each step (from the simulation's `Params`,
+/// which the user may change between steps).
+#[derive(Clone, Copy, Debug)]
+pub struct SurfaceSettings<'a> {
+    /// Colour-field normal length (1/m) above which a particle counts as surface.
+    pub threshold: Real,
+    /// Rest density (kg/m^3).
+    pub rest_density: Real,
+    /// Adhesion of akinci2013 to boundary particles, a multiple of its cohesion.
+    pub adhesion: Real,
+    /// Parameters of zorilla2020.
+    pub zorilla2020: &'a zorilla2020::Zorilla2020Params,
 }
 
 /// Read-only view of the state a surface method needs, all in slot order.
@@ -77,20 +190,4 @@ pub fn neighbour_offsets<'a>(
         .filter(move |o| o.length_squared() < reach2)
 }
 
-/// Colour-field surface force density, Müller 2003 eq. (19):
-/// $f^s = -\sigma \nabla^2 C \frac{n}{|n|}$, i.e. $\sigma \kappa n$ with
-/// $\kappa = -\nabla^2 C / |n|$, applied only where $|n| >$ `threshold`.
-#[inline(always)]
-pub fn surface_tension_force(
-    normal: Vec3A,
-    lap_color: Real,
-    sigma: Real,
-    threshold: Real,
-) -> Vec3A {
-    let len = normal.length();
-    if len > threshold && len > 0.0 {
-        normal * (-sigma * lap_color / len)
-    } else {
-        Vec3A::ZERO
-    }
-}
+pub use color_field::surface_tension_force;

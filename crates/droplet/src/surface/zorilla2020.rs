@@ -118,6 +118,34 @@ pub struct Diagnostics {
     pub curvature: Vec<Real>,
 }
 
+/// zorilla2020 as a surface stage; `conserving` removes each body's net force
+/// ([`super::conserve::remove_net_force_per_body`]).
+#[derive(Debug)]
+pub struct Zorilla2020Stage {
+    /// Remove each connected body's net surface force.
+    pub conserving: bool,
+}
+
+impl super::SurfaceStage for Zorilla2020Stage {
+    fn compute(
+        &mut self,
+        input: &SurfaceInput,
+        settings: &super::SurfaceSettings,
+        force: &mut [Vec3A],
+        flag: &mut [u8],
+    ) {
+        compute_surface_forces(input, settings.zorilla2020, force, flag);
+        if self.conserving {
+            super::conserve::remove_net_force_per_body(
+                input.neighbours,
+                input.volumes,
+                flag,
+                force,
+            );
+        }
+    }
+}
+
 /// Fills `force` (surface force density, N/m^3) and `is_surface` (1 where the particle
 /// gets a surface force) for every slot.
 pub fn compute_surface_forces(

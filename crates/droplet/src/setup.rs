@@ -1,0 +1,88 @@
+//! The backend-neutral description of one simulation: what a scene resolves to
+//! ([`crate::Scene::resolve`]) and what every backend is built from
+//! ([`crate::backend::build`]). Plain data: no threads, no grids, no engine state.
+
+use crate::boundary::shapes::Solid;
+use crate::boundary::{Sampling, WallModel};
+use crate::container::CubeBox;
+use crate::simulation::{GravityMode, Params};
+use glam::Vec3A;
+
+/// One simulation, resolved: parameters (material, numerics, the methods and their
+/// parameters), the container and its pose, gravity, the fluid particles and the solids.
+#[derive(Clone, Debug)]
+#[non_exhaustive]
+pub struct Setup {
+    /// Material, numerics and the chosen methods.
+    pub params: Params,
+    /// The cube box, its pose and angular velocity.
+    pub container: CubeBox,
+    /// How gravity is set.
+    pub gravity: GravityMode,
+    /// Fluid particle positions (m); a particle's index here is its stable id.
+    pub positions: Vec<Vec3A>,
+    /// Fluid particle velocities (m/s), one per position.
+    pub velocities: Vec<Vec3A>,
+    /// Boundary particles (particle walls and obstacles), if any.
+    pub boundary: Option<BoundarySetup>,
+}
+
+/// Where boundary particles go and how they are sampled (Akinci et al. 2012,
+/// [`crate::boundary`]).
+#[derive(Clone, Debug)]
+#[non_exhaustive]
+pub struct BoundarySetup {
+    /// Whether the box walls are boundary particles or reflecting planes.
+    pub walls: WallModel,
+    /// Obstacles, in the box's frame.
+    pub solids: Vec<Solid>,
+    /// Sampling spacing and the kernel that weights the samples.
+    pub sampling: Sampling,
+}
+
+impl Setup {
+    /// A setup of fluid particles in a box, without boundary particles.
+    pub fn new(
+        params: Params,
+        container: CubeBox,
+        gravity: GravityMode,
+        positions: Vec<Vec3A>,
+        velocities: Vec<Vec3A>,
+    ) -> Self {
+        Self {
+            params,
+            container,
+            gravity,
+            positions,
+            velocities,
+            boundary: None,
+        }
+    }
+
+    /// Adds boundary particles.
+    pub fn with_boundary(mut self, boundary: BoundarySetup) -> Self {
+        self.boundary = Some(boundary);
+        self
+    }
+
+    /// Number of fluid particles.
+    pub fn len(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// Whether there are no fluid particles.
+    pub fn is_empty(&self) -> bool {
+        self.positions.is_empty()
+    }
+}
+
+impl BoundarySetup {
+    /// Boundary particles with the given walls, obstacles and sampling.
+    pub fn new(walls: WallModel, solids: Vec<Solid>, sampling: Sampling) -> Self {
+        Self {
+            walls,
+            solids,
+            sampling,
+        }
+    }
+}
