@@ -5,7 +5,7 @@ use super::{Params, Simulation, equation_of_state};
 use crate::block::CellBlock;
 use crate::kernel::{CubicSpline, DensityKernel, Poly6};
 use crate::neighbours::{CHUNK, ChunkNeighbours};
-use crate::solver::{PressureSolver, tait_pressure};
+use crate::solver::{StateEquation, tait_pressure};
 use rayon::prelude::*;
 
 impl Simulation {
@@ -34,10 +34,10 @@ impl Simulation {
         let norm = poly6.normalisation();
         let kernel = self.params.density_kernel;
         let cubic = CubicSpline::new(h);
-        let (solver, c) = (self.params.pressure_solver, self.params.sound_speed);
+        let (model, c) = (self.params.pressure_solver.model(), self.params.sound_speed);
         // DFSPH treats the walls as half spaces of fluid (see solver::dfsph).
         let walls = self.container.frame();
-        let wall_range = if solver == PressureSolver::Dfsph && wall_half_spaces {
+        let wall_range = if model.divergence_free && wall_half_spaces {
             self.params.support_radius
         } else {
             0.0
@@ -125,11 +125,11 @@ impl Simulation {
             .into_par_iter()
             .with_min_len(4 * CHUNK)
             .for_each(|(&rho_i, pressure, volume)| {
-                let p_i = match solver {
-                    PressureSolver::Muller2003 => equation_of_state(rho_i, rho_0, k),
-                    PressureSolver::Wcsph => tait_pressure(rho_i, rho_0, c),
+                let p_i = match model.state_equation {
+                    StateEquation::Linear => equation_of_state(rho_i, rho_0, k),
+                    StateEquation::Tait => tait_pressure(rho_i, rho_0, c),
                     // Pressure comes from the density solve, after the other forces.
-                    PressureSolver::Dfsph => 0.0,
+                    StateEquation::Solved => 0.0,
                 };
                 *pressure = if clamp { p_i.max(0.0) } else { p_i };
                 *volume = m / rho_i;

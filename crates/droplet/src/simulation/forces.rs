@@ -7,7 +7,7 @@ use crate::block::{LANES, LanePair, NoTerm, PairTerm, gather_lanes, gather_scala
 use crate::boundary::BoundaryParticles;
 use crate::kernel::{Poly6, Spiky, Viscosity};
 use crate::neighbours::CHUNK;
-use crate::solver::PressureSolver;
+use crate::solver::PressureForce;
 use crate::surface::SurfaceModel;
 use crate::surface::color_field::ColorFieldTerm;
 use glam::Vec3A;
@@ -173,7 +173,7 @@ impl ForceContext {
             rho_i: density[i],
             density,
         };
-        let tait = self.params.pressure_solver == PressureSolver::Wcsph;
+        let tait = self.params.pressure_solver.model().force == PressureForce::TaitPoly6;
         let poly6_viscosity = self.params.viscosity_kernel == ViscosityKernel::Poly6;
         let (sums, term_sums) = match (poly6_viscosity, tait) {
             (false, false) => self.lane_sums::<T, false, false>(&n, term),
@@ -212,7 +212,7 @@ impl ForceContext {
         let rho_0 = self.params.rest_density;
         let pressure_factor = -rho_0 * p_i / (rho_i * rho_i);
         let friction = self.params.boundary_viscosity / rho_i;
-        let tait_form = self.params.pressure_solver == PressureSolver::Wcsph;
+        let tait_form = self.params.pressure_solver.model().force == PressureForce::TaitPoly6;
         let mut a = Vec3A::ZERO;
         for &k in near {
             let k = k as usize;

@@ -22,8 +22,8 @@ use crate::container::CubeBox;
 use crate::grid::{Grid, gather};
 use crate::kernel::CubicSpline;
 use crate::setup::Setup;
+use crate::solver::SolveReport;
 use crate::solver::dfsph::{self, DfsphInput, DfsphScratch};
-use crate::solver::{PressureSolver, SolveReport};
 pub use crate::surface::surface_tension_force;
 use crate::surface::{ChosenSurfaceMethod, SurfaceInput, SurfaceModel, SurfaceSettings};
 use glam::Vec3A;
@@ -408,19 +408,18 @@ impl Simulation {
     /// 3. forces: pressure, viscosity, colour-field surface tension, gravity;
     /// 4. symplectic Euler (v, then x), box walls, health checks.
     pub fn step(&mut self) -> Result<StepReport, BlowUp> {
+        let divergence_free = self.params.pressure_solver.model().divergence_free;
         let t0 = Instant::now();
         self.sort_particles();
         let t1 = Instant::now();
         self.compute_densities();
-        let divergence_solve =
-            (self.params.pressure_solver == PressureSolver::Dfsph).then(|| self.solve_divergence());
+        let divergence_solve = divergence_free.then(|| self.solve_divergence());
         self.adapt_time_step();
         let t2 = Instant::now();
         self.compute_surface_forces();
         let t2s = Instant::now();
         self.compute_accelerations();
-        let density_solve =
-            (self.params.pressure_solver == PressureSolver::Dfsph).then(|| self.solve_density());
+        let density_solve = divergence_free.then(|| self.solve_density());
         let t3 = Instant::now();
         let result = self.integrate(density_solve, divergence_solve);
         let t4 = Instant::now();

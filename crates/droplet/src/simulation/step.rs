@@ -5,7 +5,7 @@ use super::{BlowUp, Simulation, StepReport};
 use crate::Real;
 use crate::container::BoxFrame;
 use crate::neighbours::CHUNK;
-use crate::solver::{PressureSolver, SolveReport, dfsph};
+use crate::solver::{SolveReport, dfsph};
 use rayon::prelude::*;
 
 impl Simulation {
@@ -19,9 +19,11 @@ impl Simulation {
     pub(super) fn adapt_time_step(&mut self) {
         if let Some(a) = self.params.adaptive_time_step {
             let p = &self.particles;
-            let dt = match self.params.pressure_solver {
-                PressureSolver::Dfsph => self.params.time_step,
-                _ => 0.0,
+            // BK17's rule, with DFSPH's speed-only CFL bound.
+            let dt = if self.params.pressure_solver.model().divergence_free {
+                self.params.time_step
+            } else {
+                0.0
             };
             let v_max = (&p.v, &p.acceleration)
                 .into_par_iter()

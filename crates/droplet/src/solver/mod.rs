@@ -29,6 +29,64 @@ pub enum PressureSolver {
     Dfsph,
 }
 
+/// How a solver gets its pressure from the density pass.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StateEquation {
+    /// The seed's $p = k(\rho - \rho_0)$ with stiffness `k`.
+    Linear,
+    /// Tait's equation ([`tait_pressure`]).
+    Tait,
+    /// None: the pressure comes from a solve after the other forces (DFSPH).
+    Solved,
+}
+
+/// The pressure force's discretisation in the force pass.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PressureForce {
+    /// Müller 2003's symmetric average with the spiky gradient.
+    SymmetricSpiky,
+    /// Becker & Teschner's $p_i/\rho_i^2 + p_j/\rho_j^2$ with the poly6 gradient.
+    TaitPoly6,
+}
+
+/// What the shared passes need to know about a pressure solver
+/// ([`PressureSolver::model`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PressureModel {
+    /// Where the density pass's pressure comes from.
+    pub state_equation: StateEquation,
+    /// The pressure force of the force pass (and of the boundary particles).
+    pub force: PressureForce,
+    /// Whether the solver runs DFSPH's divergence and density solves, with the box walls
+    /// as half spaces of fluid unless they are boundary particles.
+    pub divergence_free: bool,
+}
+
+impl PressureSolver {
+    /// The one place each solver's choices for the shared passes are made.
+    pub fn model(self) -> PressureModel {
+        match self {
+            Self::Muller2003 => PressureModel {
+                state_equation: StateEquation::Linear,
+                force: PressureForce::SymmetricSpiky,
+                divergence_free: false,
+            },
+            Self::Wcsph => PressureModel {
+                state_equation: StateEquation::Tait,
+                force: PressureForce::TaitPoly6,
+                divergence_free: false,
+            },
+            // Its pressure term in the force pass sums zeros: the pressure acceleration comes
+            // from the density solve.
+            Self::Dfsph => PressureModel {
+                state_equation: StateEquation::Solved,
+                force: PressureForce::SymmetricSpiky,
+                divergence_free: true,
+            },
+        }
+    }
+}
+
 /// Tait equation of state, Becker & Teschner 2007 eq. (7) with gamma = 7:
 /// $p = B((\rho/\rho_0)^7 - 1)$, $B = \rho_0 c^2 / 7$.
 #[inline(always)]
