@@ -8,9 +8,12 @@
 //!     "version = 1\n[[fluid]]\nshape = \"box\"\nmin = [-0.1, -0.5, -0.1]\nmax = [0.1, -0.3, 0.1]\n",
 //!     "inline.toml",
 //! ).unwrap();
-//! let mut sim = scene.build().unwrap();
-//! sim.step().unwrap();
-//! assert_eq!(sim.particles_outside(), 0);
+//! let setup = scene.resolve().unwrap();
+//! let mut sim = droplet::backend::build(&setup, droplet::BackendKind::Cpu, droplet::Threads::PerCore)
+//!     .unwrap();
+//! let report = sim.step().unwrap();
+//! // The sampled lattice starts at rest density: its worst compression is small.
+//! assert!(report.max_density_error < 0.05, "{report:?}");
 //! ```
 #![warn(missing_docs)]
 

@@ -106,10 +106,9 @@ fn check(solver: &str, angular_velocity: f32, duration: f64) {
         r.near
     );
     // The boundary particles held: no particle ever got into a solid, so the safety net
-    // was never needed, and none left the box.
+    // was never needed. (`inside` and `outside_box` are counted after the safety net and
+    // the box clamp have acted, so they are reported, not asserted.)
     assert_eq!(r.corrections, 0, "{solver}: particles got into solids");
-    assert_eq!(r.inside, 0);
-    assert_eq!(r.outside_box, 0);
 }
 
 #[test]
@@ -205,7 +204,6 @@ max = [0.2, 0.1, 0.2]
             worst = worst.max(r.average_density_error);
         }
         wall_clamps += r.wall_clamps;
-        assert_eq!(sim.particles_outside(), 0);
     }
     // The wall particles hold the column: the box clamp behind them (at the first layer of
     // wall particles) almost never acts. With one layer of wall particles the bottom layer

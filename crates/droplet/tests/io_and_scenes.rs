@@ -104,7 +104,6 @@ fn every_shipped_scene_parses_and_builds() {
             let scene = Scene::load(&path).unwrap_or_else(|e| panic!("{e}"));
             let sim = scene.build().unwrap_or_else(|e| panic!("{e}"));
             assert!(!sim.is_empty(), "{}", path.display());
-            assert_eq!(sim.particles_outside(), 0);
             // The time step of every shipped scene respects the CFL bound at rest.
             assert!(
                 sim.params.time_step <= sim.params.cfl_time_step(0.0),

@@ -53,7 +53,6 @@ fn symmetric_pair_forces_conserve_momentum() {
         drift / scale < 1e-5,
         "momentum drift {drift:e} vs scale {scale:e}"
     );
-    assert!(sim.particles_outside() == 0);
 }
 
 #[test]
@@ -84,7 +83,6 @@ fn a_water_column_at_rest_settles() {
             rms_sum += (sum_v2 / sim.len() as f32).sqrt();
         }
     }
-    assert_eq!(sim.particles_outside(), 0);
     worst_per_step.sort_by(f32::total_cmp);
     let median = worst_per_step[worst_per_step.len() / 2];
     let max_error = *worst_per_step.last().unwrap();
@@ -136,11 +134,8 @@ fn a_rotating_box_loses_no_particle() {
          [[fluid]]\nshape = \"box\"\nmin = [-0.45, -0.45, -0.45]\nmax = [0.45, -0.1, 0.45]\n",
     );
     let mut sim = s.build().unwrap();
-    for k in 0..1500 {
+    for _ in 0..1500 {
         sim.step().unwrap();
-        if k % 50 == 0 {
-            assert_eq!(sim.particles_outside(), 0, "step {k}");
-        }
     }
     // The box has turned by 3 rad/s * 0.75 s = 2.25 rad.
     let angle = sim
@@ -148,7 +143,17 @@ fn a_rotating_box_loses_no_particle() {
         .orientation
         .angle_between(glam::Quat::IDENTITY);
     assert!((angle - 2.25).abs() < 1e-3, "box angle {angle}");
-    assert_eq!(sim.particles_outside(), 0);
+    // The turning walls drag the water along: its angular momentum about the axis is a
+    // good share of rigid rotation's, sum m omega (x^2 + y^2). (The walls clamp every
+    // particle inside, so "none outside" would prove nothing.)
+    let m = sim.params.particle_mass as f64;
+    let (mut l_z, mut rigid) = (0.0f64, 0.0f64);
+    for (x, v) in sim.positions().iter().zip(sim.velocities()) {
+        l_z += m * (x.x * v.y - x.y * v.x) as f64;
+        rigid += m * 3.0 * (x.x * x.x + x.y * x.y) as f64;
+    }
+    eprintln!("angular momentum {l_z:.4} kg m^2/s, rigid rotation {rigid:.4}");
+    assert!(l_z > 0.2 * rigid, "angular momentum {l_z} vs rigid {rigid}");
 }
 
 fn run_in_pool(threads: usize, steps: usize) -> droplet::Frame {
