@@ -146,7 +146,7 @@ fn valid_frames_read_back_exactly() {
 }
 
 /// A frame reader: positions, or what is wrong.
-type Parser = fn(&[u8]) -> Result<Vec<[f32; 3]>, String>;
+type Parser = fn(&[u8]) -> Result<Vec<[f32; 3]>, droplet::io::FormatError>;
 
 /// Damages `valid` in 1 to 3 ways per case and parses it: no panic, a bounded result or
 /// an error message, and both outcomes seen.
@@ -163,7 +163,7 @@ fn fuzz_damaged(what: &str, valid: &[u8], parse: Parser) {
                 read.set(read.get() + 1);
             }
             Err(message) => {
-                assert!(!message.is_empty());
+                assert!(!message.0.is_empty());
                 refused.set(refused.get() + 1);
             }
         }

@@ -5,11 +5,28 @@ pub mod vtk;
 use std::io::Write;
 use std::path::Path;
 
+/// A frame file that is not what a reader expects (the reason, without the path).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct FormatError(pub String);
+
+impl From<&str> for FormatError {
+    fn from(m: &str) -> Self {
+        Self(m.to_string())
+    }
+}
+
+impl From<String> for FormatError {
+    fn from(m: String) -> Self {
+        Self(m)
+    }
+}
+
 /// Reads the file at `path` and parses it with `parse`; a parse error becomes an
 /// `InvalidData` error naming the file.
 pub(crate) fn read_and_parse<T>(
     path: &Path,
-    parse: impl FnOnce(&[u8]) -> Result<T, String>,
+    parse: impl FnOnce(&[u8]) -> Result<T, FormatError>,
 ) -> std::io::Result<T> {
     let bytes = std::fs::read(path)?;
     parse(&bytes).map_err(|m| {

@@ -57,8 +57,8 @@ pub fn read_positions(path: &Path) -> std::io::Result<Vec<[f32; 3]>> {
 
 /// The positions in the bytes of a binary little-endian PLY, or what is wrong with it.
 /// Never panics, whatever the bytes (fuzzed in `tests/fuzz_readers.rs`).
-pub fn parse_positions(bytes: &[u8]) -> Result<Vec<[f32; 3]>, String> {
-    let bad = |m: &str| m.to_string();
+pub fn parse_positions(bytes: &[u8]) -> Result<Vec<[f32; 3]>, super::FormatError> {
+    let bad = super::FormatError::from;
     let end = bytes
         .windows(11)
         .position(|w| w == b"end_header\n")

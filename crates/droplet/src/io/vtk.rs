@@ -80,11 +80,12 @@ pub fn read_positions(path: &Path) -> std::io::Result<Vec<[f32; 3]>> {
 /// The point positions in the bytes of a `.vtp` file, or what is wrong with it. Never
 /// panics, whatever the bytes (fuzzed in `tests/fuzz_readers.rs`): a panic inside the
 /// XML parser is caught and reported as an error.
-pub fn parse_positions(bytes: &[u8]) -> Result<Vec<[f32; 3]>, String> {
+pub fn parse_positions(bytes: &[u8]) -> Result<Vec<[f32; 3]>, super::FormatError> {
     let parsed = std::panic::catch_unwind(|| {
         Vtk::parse_xml(std::io::BufReader::new(bytes)).map_err(|e| e.to_string())
     })
     .map_err(|_| "malformed VTK file (the reader gave up)".to_string())??;
+    // (String errors of the parser become FormatError through `?`.)
     let pieces = match parsed.data {
         DataSet::PolyData { pieces, .. } => pieces,
         _ => return Err("not a PolyData file".into()),
@@ -100,10 +101,9 @@ pub fn parse_positions(bytes: &[u8]) -> Result<Vec<[f32; 3]>, String> {
             _ => return Err("points must be float or double".into()),
         };
         if !points.len().is_multiple_of(3) {
-            return Err(format!(
-                "{} point coordinates is not a multiple of 3",
-                points.len()
-            ));
+            return Err(
+                format!("{} point coordinates is not a multiple of 3", points.len()).into(),
+            );
         }
         out.extend(points.chunks_exact(3).map(|p| [p[0], p[1], p[2]]));
     }
