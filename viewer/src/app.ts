@@ -4,7 +4,7 @@ import { Connection } from './connection';
 import { $ } from './dom';
 import { bindInput } from './input';
 import { Panel, showMessage } from './panel';
-import type { Control, GravityMode, Quat, ServerMessage, State } from './protocol';
+import type { Control, GravityModeName, Quat, ServerMessage, StateMessage } from './protocol';
 import { decodeFrame, FrameError, type Scratch } from './stream';
 import { exposeTestHooks } from './testHooks';
 import { type RenderMode, View } from './view';
@@ -14,14 +14,14 @@ export interface HistoryEntry {
   time: number;
   step: number;
   generation: number;
-  mode: GravityMode;
+  mode: GravityModeName;
   com: number[];
   paused: boolean;
 }
 
 /** What the page knows; the browser tests read it through `window.__droplet`. */
 export interface PageStats {
-  state: State | null;
+  state: StateMessage | null;
   framesReceived: number;
   lastFrame: { count: number; step: number; time: number; quaternion: Quat } | null;
   controlsSent: number;
@@ -57,7 +57,7 @@ export class App {
   readonly panel: Panel;
   readonly connection: Connection;
   /** The gravity mode shown: the server's, or the one the page just asked for. */
-  gravityMode: GravityMode = 'fixed';
+  gravityMode: GravityModeName = 'fixed';
   /** Latest box orientation: the server's (frames carry it), or the one just asked for. */
   boxQuat: Quat = [0, 0, 0, 1];
   /** When the page last sent a box rotation (ms, performance.now()). */
@@ -87,7 +87,7 @@ export class App {
     if (this.connection.send(control)) this.stats.controlsSent++;
   }
 
-  setGravity(mode: GravityMode) {
+  setGravity(mode: GravityModeName) {
     this.gravityMode = mode;
     this.send({ type: 'gravity', mode });
   }
@@ -172,7 +172,7 @@ export class App {
     }
   }
 
-  private onState(s: State) {
+  private onState(s: StateMessage) {
     const stats = this.stats;
     stats.state = s;
     stats.history.push({

@@ -1,11 +1,8 @@
 // Mouse and keyboard: shift/alt-drag and the arrow keys turn the box; keys for pause,
 // step, reset, the water surface and the gravity mode.
 import type { App } from './app';
-import type { GravityMode, Quat } from './protocol';
+import { GRAVITY_MODES, type Quat } from './protocol';
 import { dragRotation, keyRotation } from './rotation';
-
-/** The gravity modes in the order the G key steps through them. */
-const gravityCycle: readonly GravityMode[] = Object.freeze(['camera', 'fixed', 'off'] as const);
 
 /** Adds the pointer listeners of the view's container and the page's key listener. */
 export function bindInput(app: App) {
@@ -67,9 +64,12 @@ export function bindInput(app: App) {
         app.setRenderMode(app.renderMode === 'surface' ? 'spheres' : 'surface');
         break;
       case 'g':
-      case 'G':
-        app.setGravity(gravityCycle[(gravityCycle.indexOf(app.gravityMode) + 1) % gravityCycle.length]);
+      case 'G': {
+        // The next mode, in the order of the Rust enum: fixed, off, camera, fixed, …
+        const modes = GRAVITY_MODES;
+        app.setGravity(modes[(modes.indexOf(app.gravityMode) + 1) % modes.length]);
         break;
+      }
     }
   });
 }

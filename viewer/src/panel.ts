@@ -1,7 +1,7 @@
 // The side panel: the controls that send messages, and the readouts of the state.
 import type { App } from './app';
 import { $ } from './dom';
-import type { ColorBy, GravityMode, State, SurfaceTensionMethod } from './protocol';
+import type { ColorBy, GravityModeName, SceneListEntry, StateMessage, SurfaceTensionMethod } from './protocol';
 import type { RenderMode } from './view';
 
 /** The numeric parameters with a field and a slider each. */
@@ -77,7 +77,7 @@ export class Panel {
     });
 
     for (const b of document.querySelectorAll<HTMLButtonElement>('[data-mode]')) {
-      b.addEventListener('click', () => app.setGravity(b.dataset.mode as GravityMode));
+      b.addEventListener('click', () => app.setGravity(b.dataset.mode as GravityModeName));
     }
 
     $('pause').addEventListener('click', () => app.togglePause());
@@ -123,7 +123,7 @@ export class Panel {
   }
 
   /** Fills the scene menu from the server's scene list. */
-  showScenes(scenes: { name: string; title: string }[]) {
+  showScenes(scenes: SceneListEntry[]) {
     const select = $<HTMLSelectElement>('scene');
     select.replaceChildren(
       ...scenes.map((s) => {
@@ -138,7 +138,7 @@ export class Panel {
   }
 
   /** The readouts and the fields of a state message. */
-  showState(s: State) {
+  showState(s: StateMessage) {
     $('sps').textContent = s.steps_per_second.toFixed(0);
     $('particles').textContent = s.particles.toLocaleString('en');
     $('density-error').textContent = `${(100 * s.density_error).toFixed(2)} %`;
@@ -177,7 +177,7 @@ export class Panel {
     $<HTMLInputElement>('compact').checked = s.compact;
   }
 
-  private showGravityMode(mode: GravityMode) {
+  private showGravityMode(mode: GravityModeName) {
     for (const b of document.querySelectorAll<HTMLButtonElement>('[data-mode]')) {
       b.classList.toggle('active', b.dataset.mode === mode);
     }

@@ -4,7 +4,7 @@ import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 import { FluidRenderer } from './fluid';
 import { Particles } from './particles';
-import type { Geometry, Vec3 } from './protocol';
+import type { GeometryMessage, Vec3 } from './protocol';
 import type { Frame } from './stream';
 
 /** How the fluid is drawn: impostor spheres, or the screen-space water surface. */
@@ -74,7 +74,7 @@ export class View {
   }
 
   /** Replaces the obstacles with those of a geometry message. */
-  setGeometry(g: Geometry) {
+  setGeometry(g: GeometryMessage) {
     for (const child of [...this.obstacles.children]) {
       this.obstacles.remove(child);
       (child as THREE.Mesh).geometry.dispose();

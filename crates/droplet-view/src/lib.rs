@@ -17,6 +17,8 @@ pub mod protocol;
 mod scenes;
 mod server;
 mod sim;
+#[cfg(test)]
+mod typescript;
 
 pub use sim::MAX_VIEW_PARTICLES;
 

@@ -1,26 +1,22 @@
 //! The JSON messages of the viewer WebSocket (`docs/stream-format.md`): controls sent by
 //! the page, and status messages sent by the server.
+//!
+//! These types are the one definition of the messages: the page's TypeScript types
+//! (`viewer/src/generated/protocol.ts`) are rendered from them by ts-rs (`typescript.rs`;
+//! a test fails while the checked-in file differs).
 
-use droplet::surface::SurfaceTensionMethod;
+pub use droplet::boundary::WallModel;
+pub use droplet::scene::GravityModeName;
+pub use droplet::solver::PressureSolver;
+pub use droplet::surface::SurfaceTensionMethod;
 use serde::{Deserialize, Serialize};
+use ts_rs::TS;
 
 /// Largest accepted control message (bytes).
 pub const MAX_CONTROL_BYTES: usize = 64 * 1024;
 
-/// Gravity modes a client may select.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum GravityModeName {
-    /// `-|g| * camera_up`, where the page sends `camera_up` every frame.
-    Camera,
-    /// A fixed vector.
-    Fixed,
-    /// No gravity.
-    Off,
-}
-
 /// Per-particle colouring.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize, TS)]
 #[serde(rename_all = "snake_case")]
 pub enum ColorBy {
     /// Speed (m/s).
@@ -33,8 +29,9 @@ pub enum ColorBy {
     None,
 }
 
-/// A control message from a client (a JSON text frame with a `type` key).
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+/// A control message from a client (a JSON text frame with a `type` key). An optional
+/// field may be left out or be `null`.
+#[derive(Clone, Debug, PartialEq, Deserialize, TS)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Control {
     /// Selects the gravity mode; `vector` (m/s^2) sets the fixed vector, or the magnitude
@@ -44,6 +41,7 @@ pub enum Control {
         mode: GravityModeName,
         /// Optional vector.
         #[serde(default)]
+        #[ts(optional = nullable)]
         vector: Option<[f32; 3]>,
     },
     /// The camera's up vector in world space (camera gravity mode).
@@ -65,21 +63,26 @@ pub enum Control {
     Params {
         /// Surface tension coefficient (N/m), >= 0.
         #[serde(default)]
+        #[ts(optional = nullable)]
         surface_tension: Option<f32>,
         /// Dynamic viscosity (Pa s), >= 0.
         #[serde(default)]
+        #[ts(optional = nullable)]
         viscosity: Option<f32>,
         /// Stiffness (m^2/s^2), > 0.
         #[serde(default)]
+        #[ts(optional = nullable)]
         stiffness: Option<f32>,
         /// Time step (s), > 0.
         #[serde(default)]
+        #[ts(optional = nullable)]
         time_step: Option<f32>,
         /// Surface tension method: `"akinci2013"` (pairwise cohesion and curvature),
         /// `"color_field"` (the seed's), `"zorilla2020"` (classified surface particles,
         /// Monte Carlo curvature), or `"color_field_conserving"` /
         /// `"zorilla2020_conserving"` (each body's net surface force removed).
         #[serde(default)]
+        #[ts(optional = nullable)]
         surface_tension_method: Option<SurfaceTensionMethod>,
     },
     /// Rebuilds the scene with a new particle spacing (m).
@@ -118,6 +121,7 @@ pub enum Control {
         /// Simulated seconds per wall-clock second, in [`MIN_SPEED`, `MAX_SPEED`];
         /// `null`: unpaced.
         #[serde(default)]
+        #[ts(optional = nullable)]
         speed: Option<f64>,
     },
 }
@@ -200,7 +204,7 @@ pub fn parse_control(text: &str) -> Result<Control, String> {
 }
 
 /// Gravity in a state message.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, PartialEq, TS)]
 pub struct GravityState {
     /// Mode.
     pub mode: GravityModeName,
@@ -209,7 +213,7 @@ pub struct GravityState {
 }
 
 /// The box in a state message.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, PartialEq, TS)]
 pub struct BoxState {
     /// Centre (m).
     pub center: [f32; 3],
@@ -222,7 +226,7 @@ pub struct BoxState {
 }
 
 /// Parameters in a state message.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, PartialEq, TS)]
 pub struct ParamsState {
     /// N/m.
     pub surface_tension: f32,
@@ -240,12 +244,62 @@ pub struct ParamsState {
     pub support_radius: f32,
 }
 
+/// `"state"`: the `type` of a [`StateMessage`]. The `type` of each message is a
+/// one-variant enum, so that its JSON and its TypeScript literal come from one name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, TS)]
+#[serde(rename_all = "snake_case")]
+pub enum StateType {
+    /// `"state"`.
+    State,
+}
+
+/// `"scenes"`: the `type` of a [`ScenesMessage`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, TS)]
+#[serde(rename_all = "snake_case")]
+pub enum ScenesType {
+    /// `"scenes"`.
+    Scenes,
+}
+
+/// `"ack"`: the `type` of an [`AckMessage`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, TS)]
+#[serde(rename_all = "snake_case")]
+pub enum AckType {
+    /// `"ack"`.
+    Ack,
+}
+
+/// `"error"`: the `type` of an [`ErrorMessage`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, TS)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorType {
+    /// `"error"`.
+    Error,
+}
+
+/// `"geometry"`: the `type` of a [`GeometryMessage`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, TS)]
+#[serde(rename_all = "snake_case")]
+pub enum GeometryType {
+    /// `"geometry"`.
+    Geometry,
+}
+
+/// `"event"`: the `type` of an [`EventMessage`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, TS)]
+#[serde(rename_all = "snake_case")]
+pub enum EventType {
+    /// `"event"`.
+    Event,
+}
+
 /// The periodic `{"type":"state"}` message.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, PartialEq, TS)]
 pub struct StateMessage {
     /// Always `"state"`.
     #[serde(rename = "type")]
-    pub kind: &'static str,
+    #[ts(inline)]
+    pub kind: StateType,
     /// Scene name (file stem), as used by the `scene` control.
     pub scene: String,
     /// Human-readable scene title.
@@ -265,8 +319,8 @@ pub struct StateMessage {
     pub speed: Option<f64>,
     /// Largest relative compression of the last step.
     pub density_error: f32,
-    /// Pressure solver: `muller2003`, `wcsph` or `dfsph`.
-    pub pressure_solver: &'static str,
+    /// Pressure solver.
+    pub pressure_solver: PressureSolver,
     /// The iterative solver's last step (DFSPH), `null` for the others.
     pub solver: Option<SolverState>,
     /// Largest speed of the last step (m/s).
@@ -297,7 +351,7 @@ pub struct StateMessage {
 }
 
 /// What an iterative pressure solver did in the last step.
-#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Serialize, PartialEq, TS)]
 pub struct SolverState {
     /// Iterations of the divergence solve.
     pub divergence_iterations: u32,
@@ -308,7 +362,7 @@ pub struct SolverState {
 }
 
 /// One entry of the scene list.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, PartialEq, TS)]
 pub struct SceneListEntry {
     /// Name for the `scene` control (file stem).
     pub name: String,
@@ -317,45 +371,50 @@ pub struct SceneListEntry {
 }
 
 /// `{"type":"scenes"}`: the scene list, sent on connect and on `list_scenes`.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, PartialEq, TS)]
 pub struct ScenesMessage {
     /// Always `"scenes"`.
     #[serde(rename = "type")]
-    pub kind: &'static str,
+    #[ts(inline)]
+    pub kind: ScenesType,
     /// The scenes.
     pub scenes: Vec<SceneListEntry>,
 }
 
 /// `{"type":"ack"}`: a control was applied; carries the state right after it.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, TS)]
 pub struct AckMessage<'a> {
     /// Always `"ack"`.
     #[serde(rename = "type")]
-    pub kind: &'static str,
+    #[ts(inline)]
+    pub kind: AckType,
     /// The control's `type`.
     pub control: &'static str,
     /// A note (such as a CFL warning), if any.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[ts(optional)]
     pub note: Option<String>,
     /// The state after the control.
     pub state: &'a StateMessage,
 }
 
 /// `{"type":"error"}`: a control was rejected, or the simulation failed.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, TS)]
 pub struct ErrorMessage {
     /// Always `"error"`.
     #[serde(rename = "type")]
-    pub kind: &'static str,
+    #[ts(inline)]
+    pub kind: ErrorType,
     /// The control's `type`, if known.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[ts(optional)]
     pub control: Option<String>,
     /// What went wrong.
     pub message: String,
 }
 
 /// A solid obstacle for drawing, in the box's frame (m); it turns with the box.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, PartialEq, TS)]
 #[serde(tag = "shape", rename_all = "snake_case")]
 pub enum SolidShape {
     /// Axis-aligned box (in the box frame).
@@ -394,27 +453,39 @@ pub enum SolidShape {
 
 /// `{"type":"geometry"}`: the solids of the current scene, sent on connecting and after
 /// every rebuild.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, PartialEq, TS)]
 pub struct GeometryMessage {
     /// Always `"geometry"`.
     #[serde(rename = "type")]
-    pub kind: &'static str,
+    #[ts(inline)]
+    pub kind: GeometryType,
     /// The build it belongs to (as `generation` in the state).
     pub generation: u64,
-    /// Box walls: `planes` or `particles`.
-    pub walls: &'static str,
+    /// Box walls.
+    pub walls: WallModel,
     /// Obstacles.
     pub solids: Vec<SolidShape>,
 }
 
+/// What an [`EventMessage`] tells.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, TS)]
+#[serde(rename_all = "snake_case")]
+pub enum EventKind {
+    /// The simulation blew up and was rebuilt from the scene.
+    BlowUp,
+    /// A client rebuilt the scene (reset, scene change, spacing).
+    Rebuilt,
+}
+
 /// `{"type":"event"}`: something every client should know (sent to all).
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, TS)]
 pub struct EventMessage {
     /// Always `"event"`.
     #[serde(rename = "type")]
-    pub kind: &'static str,
-    /// `blow_up`, `rebuilt`.
-    pub event: &'static str,
+    #[ts(inline)]
+    pub kind: EventType,
+    /// What happened.
+    pub event: EventKind,
     /// Details.
     pub message: String,
 }
@@ -422,7 +493,7 @@ pub struct EventMessage {
 /// JSON text of an error message.
 pub fn error_json(control: Option<&str>, message: impl Into<String>) -> String {
     serde_json::to_string(&ErrorMessage {
-        kind: "error",
+        kind: ErrorType::Error,
         control: control.map(str::to_string),
         message: message.into(),
     })
@@ -462,6 +533,174 @@ mod tests {
             let c = parse_control(text).unwrap_or_else(|e| panic!("{text}: {e}"));
             assert!(text.contains(c.name()), "{text} -> {}", c.name());
         }
+    }
+
+    /// One of each message the server sends, with every optional part both ways.
+    fn sample_messages() -> Vec<(&'static str, String)> {
+        let state = StateMessage {
+            kind: StateType::State,
+            scene: "dam_break".into(),
+            title: "Dam break".into(),
+            particles: 1234,
+            step: 56,
+            time: 0.125,
+            steps_per_second: 480.5,
+            sim_rate: 0.25,
+            speed: Some(0.5),
+            density_error: 0.0125,
+            pressure_solver: PressureSolver::Dfsph,
+            solver: Some(SolverState {
+                divergence_iterations: 2,
+                density_iterations: 3,
+                density_solve_error: 0.001,
+            }),
+            max_speed: 1.5,
+            cfl_time_step: 0.0005,
+            paused: false,
+            gravity: GravityState {
+                mode: GravityModeName::Camera,
+                vector: [0.0, -9.81, 0.0],
+            },
+            container: BoxState {
+                center: [0.0, 0.5, 0.0],
+                half_size: 0.5,
+                quaternion: [0.0, 0.0, 0.0, 1.0],
+                angular_velocity: [0.0, 0.0, 0.25],
+            },
+            params: ParamsState {
+                surface_tension: 0.0728,
+                viscosity: 0.01,
+                stiffness: 1000.0,
+                time_step: 0.0004,
+                surface_tension_method: SurfaceTensionMethod::Zorilla2020Conserving,
+                particle_spacing: 0.02,
+                support_radius: 0.04,
+            },
+            color: ColorBy::Density,
+            compact: true,
+            center_of_mass: [0.1, 0.2, 0.3],
+            generation: 7,
+            controls_applied: 9,
+            last_error: Some("blew up".into()),
+        };
+        let quiet = StateMessage {
+            speed: None,
+            pressure_solver: PressureSolver::Muller2003,
+            solver: None,
+            paused: true,
+            gravity: GravityState {
+                mode: GravityModeName::Off,
+                vector: [0.0; 3],
+            },
+            color: ColorBy::None,
+            last_error: None,
+            ..state.clone()
+        };
+        fn json(message: &impl Serialize) -> String {
+            serde_json::to_string(message).unwrap()
+        }
+        vec![
+            ("state", json(&state)),
+            ("state, nothing optional", json(&quiet)),
+            (
+                "geometry",
+                json(&GeometryMessage {
+                    kind: GeometryType::Geometry,
+                    generation: 7,
+                    walls: WallModel::Particles,
+                    solids: vec![
+                        SolidShape::Box {
+                            center: [0.0, 0.1, 0.0],
+                            half_extents: [0.1, 0.2, 0.3],
+                        },
+                        SolidShape::Sphere {
+                            center: [0.2, 0.0, 0.0],
+                            radius: 0.05,
+                        },
+                        SolidShape::Cylinder {
+                            center: [0.0; 3],
+                            axis: [0.0, 1.0, 0.0],
+                            radius: 0.1,
+                            half_height: 0.2,
+                        },
+                        SolidShape::Mesh {
+                            vertices: vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+                            triangles: vec![[0, 1, 2]],
+                        },
+                    ],
+                }),
+            ),
+            (
+                "geometry, planes",
+                json(&GeometryMessage {
+                    kind: GeometryType::Geometry,
+                    generation: 0,
+                    walls: WallModel::Planes,
+                    solids: vec![],
+                }),
+            ),
+            (
+                "scenes",
+                json(&ScenesMessage {
+                    kind: ScenesType::Scenes,
+                    scenes: vec![SceneListEntry {
+                        name: "dam_break".into(),
+                        title: "Dam break".into(),
+                    }],
+                }),
+            ),
+            (
+                "ack",
+                json(&AckMessage {
+                    kind: AckType::Ack,
+                    control: "params",
+                    note: Some("time step above the CFL bound".into()),
+                    state: &quiet,
+                }),
+            ),
+            (
+                "ack, no note",
+                json(&AckMessage {
+                    kind: AckType::Ack,
+                    control: "pause",
+                    note: None,
+                    state: &quiet,
+                }),
+            ),
+            ("error", error_json(Some("params"), "bad")),
+            ("error, no control", error_json(None, "bad")),
+            (
+                "event, blow-up",
+                json(&EventMessage {
+                    kind: EventType::Event,
+                    event: EventKind::BlowUp,
+                    message: "NaN".into(),
+                }),
+            ),
+            (
+                "event, rebuilt",
+                json(&EventMessage {
+                    kind: EventType::Event,
+                    event: EventKind::Rebuilt,
+                    message: "dam_break: 1234 particles".into(),
+                }),
+            ),
+        ]
+    }
+
+    /// The server's messages byte for byte (docs/stream-format.md; the page relies on
+    /// them): a change of the Rust types must not change the JSON. The golden lines,
+    /// `name<TAB>json`, were written by the types before ts-rs described them.
+    #[test]
+    fn server_messages_are_unchanged_on_the_wire() {
+        let golden = include_str!("../tests/golden/server_messages.tsv");
+        let expected: Vec<(&str, &str)> = golden
+            .lines()
+            .map(|line| line.split_once('\t').expect("name<TAB>json"))
+            .collect();
+        let got = sample_messages();
+        let got: Vec<(&str, &str)> = got.iter().map(|(n, j)| (*n, j.as_str())).collect();
+        assert_eq!(got, expected);
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! The scene picker: the `.toml` files of the repository's `scenes/` directory, plus the
 //! scene given on the command line.
 
-use crate::protocol::{SceneListEntry, ScenesMessage};
+use crate::protocol::{SceneListEntry, ScenesMessage, ScenesType};
 use droplet::Scene;
 use std::path::{Path, PathBuf};
 
@@ -107,7 +107,7 @@ impl SceneList {
     /// The `{"type":"scenes"}` message.
     pub fn message(&self) -> ScenesMessage {
         ScenesMessage {
-            kind: "scenes",
+            kind: ScenesType::Scenes,
             scenes: self.entries.iter().map(|(e, _)| e.clone()).collect(),
         }
     }

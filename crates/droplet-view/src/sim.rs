@@ -3,8 +3,9 @@
 
 use crate::format::{AttributeKind, Encoding, FrameInfo, encode_frame};
 use crate::protocol::{
-    AckMessage, BoxState, ColorBy, Control, EventMessage, GravityModeName, GravityState,
-    ParamsState, SolverState, StateMessage, error_json,
+    AckMessage, AckType, BoxState, ColorBy, Control, EventKind, EventMessage, EventType,
+    GeometryType, GravityModeName, GravityState, ParamsState, SolverState, StateMessage, StateType,
+    error_json,
 };
 use crate::scenes::SceneList;
 use axum::body::Bytes;
@@ -80,14 +81,6 @@ pub(crate) struct Runner {
     attribute: Vec<f32>,
 }
 
-fn gravity_name(mode: GravityMode) -> GravityModeName {
-    match mode {
-        GravityMode::Fixed(_) => GravityModeName::Fixed,
-        GravityMode::Off => GravityModeName::Off,
-        GravityMode::FollowCamera { .. } => GravityModeName::Camera,
-    }
-}
-
 fn finite3(v: [f32; 3]) -> Option<Vec3A> {
     let v = Vec3A::from(v);
     v.is_finite().then_some(v)
@@ -137,7 +130,7 @@ impl Runner {
     /// Resets the bookkeeping after `sim` was (re)built from `scene`.
     fn after_build(&mut self) {
         let mode = self.sim.gravity_mode();
-        self.gravity_name = gravity_name(mode);
+        self.gravity_name = mode.name();
         let v = Vec3A::from(self.scene.file.gravity.vector);
         // The vector to use when the user selects "fixed" (the scene's, or standard
         // gravity when the scene's is zero).
@@ -206,14 +199,10 @@ impl Runner {
                     .collect()
             })
             .unwrap_or_default();
-        let walls = match self.scene.file.boundary.walls {
-            droplet::boundary::WallModel::Planes => "planes",
-            droplet::boundary::WallModel::Particles => "particles",
-        };
         crate::protocol::GeometryMessage {
-            kind: "geometry",
+            kind: GeometryType::Geometry,
             generation: self.generation,
-            walls,
+            walls: self.scene.file.boundary.walls,
             solids,
         }
     }
@@ -224,7 +213,7 @@ impl Runner {
         let report = sim.last_report();
         let b = &sim.container;
         StateMessage {
-            kind: "state",
+            kind: StateType::State,
             scene: self.scene_name.clone(),
             title: self
                 .scene
@@ -239,7 +228,7 @@ impl Runner {
             sim_rate: self.sim_rate,
             speed: self.speed,
             density_error: report.max_density_error,
-            pressure_solver: droplet::validation::solver_name(sim.params.pressure_solver),
+            pressure_solver: sim.params.pressure_solver,
             solver: report.density_solve.map(|d| SolverState {
                 divergence_iterations: report.divergence_solve.map_or(0, |v| v.iterations),
                 density_iterations: d.iterations,
@@ -335,7 +324,7 @@ impl Runner {
         if let Err(e) = self.rebuild(name, scene) {
             crate::log(&format!("cannot rebuild the scene after a blow-up: {e}"));
         }
-        send_event(outputs, "blow_up", message);
+        send_event(outputs, EventKind::BlowUp, message);
     }
 
     /// Whether the next step is due under the pace (always, unpaced). Returns the time to
@@ -593,9 +582,9 @@ fn estimate_particles(scene: &Scene) -> f64 {
         .sum()
 }
 
-fn send_event(outputs: &Outputs, event: &'static str, message: String) {
+fn send_event(outputs: &Outputs, event: EventKind, message: String) {
     let json = serde_json::to_string(&EventMessage {
-        kind: "event",
+        kind: EventType::Event,
         event,
         message,
     })
@@ -657,7 +646,7 @@ pub(crate) fn run(mut runner: Runner, commands: Receiver<Command>, outputs: Outp
                             runner.scene_name,
                             runner.sim.len()
                         );
-                        send_event(&outputs, "rebuilt", message);
+                        send_event(&outputs, EventKind::Rebuilt, message);
                     }
                     state_dirty = true;
                     frame_dirty |= !matches!(control, Control::CameraUp { .. });
@@ -665,7 +654,7 @@ pub(crate) fn run(mut runner: Runner, commands: Receiver<Command>, outputs: Outp
                     if !matches!(control, Control::CameraUp { .. }) {
                         let state = runner.state();
                         let ack = AckMessage {
-                            kind: "ack",
+                            kind: AckType::Ack,
                             control: name,
                             note,
                             state: &state,
@@ -753,7 +742,10 @@ mod tests {
                 runner.sim.step().unwrap();
             }
             let state = runner.state();
-            assert_eq!(state.pressure_solver, solver);
+            assert_eq!(
+                droplet::validation::solver_name(state.pressure_solver),
+                solver
+            );
             match state.solver {
                 Some(s) if iterative => {
                     // A falling column compresses: the density solve iterates and converges.

@@ -190,8 +190,8 @@ impl Default for SolverSection {
     }
 }
 
-/// Gravity mode names in scene files.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+/// Gravity mode names, in scene files and in the viewer's messages (droplet-view).
+#[derive(Clone, Copy, Debug, Deserialize, serde::Serialize, PartialEq, Eq, ts_rs::TS)]
 #[serde(rename_all = "snake_case")]
 pub enum GravityModeName {
     /// `vector` is used as is.
@@ -200,6 +200,17 @@ pub enum GravityModeName {
     Off,
     /// `-magnitude * camera_up`, camera up set by the viewer each frame.
     Camera,
+}
+
+impl GravityMode {
+    /// The mode's name (the inverse of [`Scene::gravity_mode`], less the vector).
+    pub fn name(&self) -> GravityModeName {
+        match self {
+            GravityMode::Fixed(_) => GravityModeName::Fixed,
+            GravityMode::Off => GravityModeName::Off,
+            GravityMode::FollowCamera { .. } => GravityModeName::Camera,
+        }
+    }
 }
 
 /// `gravity` table.
@@ -897,7 +908,7 @@ impl Scene {
         Ok(out)
     }
 
-    /// The gravity mode as described by the scene.
+    /// The gravity mode as described by the scene (the inverse of [`GravityMode::name`]).
     pub fn gravity_mode(&self) -> GravityMode {
         let g = &self.file.gravity;
         match g.mode {

@@ -348,6 +348,22 @@ test('reset restores the initial state', { timeout: 60000 }, async () => {
   await page.screenshot({ path: join(artifacts, 'reset.png') });
 });
 
+test('the G key steps through the gravity modes in the order of the Rust enum', { timeout: 60000 }, async () => {
+  // GRAVITY_MODES (generated from droplet's GravityModeName): fixed, off, camera.
+  const next = { fixed: 'off', off: 'camera', camera: 'fixed' };
+  await page.focus('#view canvas');
+  let mode = (await state()).gravity.mode;
+  for (let i = 0; i < 3; i++) {
+    await page.keyboard.press('g');
+    const want = next[mode];
+    await waitFor(async () => (await state())?.gravity.mode === want, `gravity mode "${want}" after G`);
+    assert.ok(await page.$eval(`[data-mode="${want}"]`, (b) => b.classList.contains('active')));
+    mode = want;
+  }
+  await page.click('#gravity-fixed');
+  await waitFor(async () => (await state())?.gravity.mode === 'fixed', 'gravity fixed again');
+});
+
 test('bad control messages from a raw WebSocket client leave the server streaming', { timeout: 60000 }, async () => {
   const wsUrl = url.replace(/^http/, 'ws') + 'ws';
   const client = new WebSocket(wsUrl);

@@ -59,7 +59,9 @@ use crate::kernel::DensityKernel;
 use glam::{Quat, Vec3A};
 
 /// How the box walls act on the fluid.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, ts_rs::TS,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum WallModel {
     /// The seed's reflecting planes (and, for DFSPH, half spaces of fluid at rest density;

@@ -17,7 +17,9 @@ pub mod dfsph;
 use crate::Real;
 
 /// Which pressure solver a simulation uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, ts_rs::TS,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum PressureSolver {
     /// The seed's linear equation of state (Müller et al. 2003).

@@ -17,7 +17,9 @@ use crate::Real;
 use glam::Vec3A;
 
 /// Which surface tension method a simulation uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, ts_rs::TS,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum SurfaceTensionMethod {
     /// The seed's colour field (Müller et al. 2003) as the paper writes it: $\sigma\kappa n$
