@@ -10,7 +10,9 @@ use crate::analysis::asphericity;
 use crate::boundary::WallModel;
 use crate::scene::Scene;
 use crate::solver::PressureSolver;
-use crate::{BlowUp, Simulation};
+use crate::BlowUp;
+use crate::backend::{self, Backend, BackendKind, Threads};
+use crate::setup::Setup;
 
 /// One measured quantity.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -228,14 +230,30 @@ pub fn known_deviation(
     })
 }
 
-fn build(text: &str) -> Simulation {
-    Scene::from_toml_str(text, "(validation)")
+fn build(text: &str) -> Box<dyn Backend> {
+    let setup = Scene::from_toml_str(text, "(validation)")
         .expect("validation scenes are valid")
-        .build()
-        .expect("builds")
+        .resolve()
+        .expect("resolves");
+    build_setup(&setup)
 }
 
-fn report(case: &str, solver: PressureSolver, sim: &Simulation) -> CaseReport {
+/// The CPU backend with as many threads as the calling pool has.
+fn build_setup(setup: &Setup) -> Box<dyn Backend> {
+    backend::build(
+        setup,
+        BackendKind::Cpu,
+        Threads::Count(rayon::current_num_threads()),
+    )
+    .expect("builds")
+}
+
+/// Positions in id order (m).
+fn positions(sim: &dyn Backend) -> Vec<glam::Vec3A> {
+    sim.frame().positions.iter().map(|&p| p.into()).collect()
+}
+
+fn report(case: &str, solver: PressureSolver, sim: &dyn Backend) -> CaseReport {
     CaseReport {
         case: case.into(),
         solver: solver_name(solver).into(),
@@ -250,13 +268,13 @@ fn report(case: &str, solver: PressureSolver, sim: &Simulation) -> CaseReport {
 
 /// Runs until `t_end`, calling `observe` after every step; stops on a blow-up.
 fn run_until(
-    sim: &mut Simulation,
+    sim: &mut dyn Backend,
     t_end: f64,
-    mut observe: impl FnMut(&Simulation),
+    mut observe: impl FnMut(&dyn Backend),
 ) -> Result<(), BlowUp> {
     while sim.time() < t_end {
         sim.step()?;
-        observe(sim);
+        observe(&*sim);
     }
     Ok(())
 }
@@ -285,8 +303,9 @@ pub fn hydrostatic(solver: PressureSolver, resolution: Resolution, walls: WallMo
     // solvers' per-step pressure carries noise (DFSPH's is determined only up to its
     // density tolerance), the hydrostatic profile is its mean.
     let mut sum = vec![(0.0f64, 0usize); bins];
-    let mut accumulate = |sim: &Simulation| {
-        let ys: Vec<f32> = sim.positions().iter().map(|p| p.y).collect();
+    let mut accumulate = |sim: &dyn Backend| {
+        let frame = sim.frame();
+        let ys: Vec<f32> = frame.positions.iter().map(|p| p[1]).collect();
         let mut sorted = ys.clone();
         sorted.sort_by(f32::total_cmp);
         let surface = sorted[(0.995 * (sorted.len() - 1) as f64) as usize] as f64 + 0.5 * spacing;
@@ -294,13 +313,13 @@ pub fn hydrostatic(solver: PressureSolver, resolution: Resolution, walls: WallMo
             let depth = surface - y as f64;
             let b = ((depth / height) * bins as f64).floor();
             if (0.0..bins as f64).contains(&b) {
-                sum[b as usize].0 += sim.pressures()[k] as f64;
+                sum[b as usize].0 += frame.pressures[k] as f64;
                 sum[b as usize].1 += 1;
             }
         }
     };
     let mut avg_error = Vec::new();
-    let result = run_until(&mut sim, settle, |s| {
+    let result = run_until(sim.as_mut(), settle, |s| {
         if s.time() > 0.5 * settle {
             avg_error.push(s.last_report().average_density_error as f64);
         }
@@ -308,7 +327,7 @@ pub fn hydrostatic(solver: PressureSolver, resolution: Resolution, walls: WallMo
             accumulate(s);
         }
     });
-    let mut out = report("hydrostatic", solver, &sim);
+    let mut out = report("hydrostatic", solver, sim.as_ref());
     if let Err(e) = result {
         out.failure = Some(e.to_string());
         return out;
@@ -411,18 +430,17 @@ pub fn dam_break(solver: PressureSolver, resolution: Resolution, walls: WallMode
     let t_scale = (2.0 * g / a).sqrt();
     let t_end = 3.0 / t_scale;
     let mut simulated = vec![(0.0, 1.0)];
-    let result = run_until(&mut sim, t_end, |s| {
+    let result = run_until(sim.as_mut(), t_end, |s| {
         // Front: the largest x among particles near the floor (within two spacings), so
         // that single splashing droplets above do not count.
-        let front = s
-            .positions()
+        let front = positions(s)
             .iter()
             .filter(|p| p.y < -0.5 + 2.0 * spacing as f32)
             .map(|p| p.x)
             .fold(f32::MIN, f32::max);
         simulated.push((s.time() * t_scale, (front as f64 - wall) / a));
     });
-    let mut out = report("dam_break", solver, &sim);
+    let mut out = report("dam_break", solver, sim.as_ref());
     if let Err(e) = result {
         out.failure = Some(e.to_string());
     }
@@ -490,21 +508,21 @@ pub fn blob(solver: PressureSolver, resolution: Resolution, walls: WallModel) ->
             solver_toml(solver, walls).replace("sound_speed = 25.0", "sound_speed = 10.0")
         );
         let mut sim = build(&text);
-        let c0 = sim.center_of_mass();
-        let a0 = asphericity(sim.positions(), 512);
+        let c0 = sim.diagnostics().center_of_mass;
+        let a0 = asphericity(&positions(sim.as_ref()), 512);
         let mut simulated = vec![(0.0, a0)];
         let (mut next, mut drift) = (0.05, 0.0f64);
-        let result = run_until(&mut sim, t_end, |s| {
-            let c = s.center_of_mass();
+        let result = run_until(sim.as_mut(), t_end, |s| {
+            let c = s.diagnostics().center_of_mass;
             drift = drift.max(
                 ((c[0] - c0[0]).powi(2) + (c[1] - c0[1]).powi(2) + (c[2] - c0[2]).powi(2)).sqrt(),
             );
             if s.time() >= next {
                 next += 0.05;
-                simulated.push((s.time(), asphericity(s.positions(), 512)));
+                simulated.push((s.time(), asphericity(&positions(s), 512)));
             }
         });
-        let mut r = report("blob", solver, &sim);
+        let mut r = report("blob", solver, sim.as_ref());
         if let Err(e) = result {
             r.failure = Some(e.to_string());
         }
@@ -593,22 +611,22 @@ pub fn oscillating_drop(
     for (vi, xi) in v.iter_mut().zip(&x) {
         *vi = glam::Vec3A::new(-xi.x, -xi.y, 2.0 * xi.z) * eps;
     }
-    let mut sim = Simulation::new(
+    // The free drop without boundary particles, whatever the walls.
+    let mut sim = build_setup(&Setup::new(
         scene.params(),
         scene.container(),
         scene.gravity_mode(),
         x,
         v,
-    )
-    .expect("one velocity per sampled particle");
+    ));
     let mut simulated = Vec::new();
-    let result = run_until(&mut sim, periods * period_ref, |s| {
+    let result = run_until(sim.as_mut(), periods * period_ref, |s| {
         if s.step_count() % 20 == 0 {
             // Second moments about the centre of mass: <z^2> - (<x^2> + <y^2>) / 2, smooth
             // where the extents are dominated by single surface particles.
-            let c = s.center_of_mass();
+            let c = s.diagnostics().center_of_mass;
             let (mut zz, mut xy) = (0.0f64, 0.0f64);
-            for p in s.positions() {
+            for p in positions(s) {
                 let (dx, dy, dz) = (p.x as f64 - c[0], p.y as f64 - c[1], p.z as f64 - c[2]);
                 zz += dz * dz;
                 xy += 0.5 * (dx * dx + dy * dy);
@@ -617,7 +635,7 @@ pub fn oscillating_drop(
             simulated.push((s.time(), (zz - xy) / n));
         }
     });
-    let mut out = report("oscillating_drop", solver, &sim);
+    let mut out = report("oscillating_drop", solver, sim.as_ref());
     if let Err(e) = result {
         out.failure = Some(e.to_string());
     }
