@@ -132,7 +132,7 @@ fn run_case(n: usize, args: &BenchArgs) -> anyhow::Result<CaseResult> {
     let mut sim = droplet::backend::build(
         &scene.resolve()?,
         droplet::BackendKind::Cpu,
-        droplet::Threads::Count(rayon::current_num_threads()),
+        droplet::Threads::from_count(args.threads),
     )?;
     for _ in 0..args.warmup {
         sim.step()?;
@@ -157,7 +157,7 @@ fn run_case(n: usize, args: &BenchArgs) -> anyhow::Result<CaseResult> {
     let diagnostics = sim.diagnostics();
     let particles = sim.len();
     let per = |s: f64| s * 1e9 / (particles as f64 * args.steps as f64);
-    let threads = rayon::current_num_threads();
+    let threads = sim.threads();
     let rate = particles as f64 * args.steps as f64 / wall;
     Ok(CaseResult {
         case: format!("dam_break_{n}"),
@@ -190,7 +190,7 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
     if args.steps == 0 {
         bail!("--steps must be at least 1");
     }
-    let results = crate::with_threads(args.threads, || -> anyhow::Result<Vec<CaseResult>> {
+    let results = {
         let mut out = Vec::new();
         for &n in &args.particles {
             if !args.json {
@@ -201,8 +201,8 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
             }
             out.push(run_case(n, &args)?);
         }
-        Ok(out)
-    })??;
+        out
+    };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&results)?);
         return Ok(());

@@ -103,11 +103,3 @@ fn parse_speed(text: &str) -> Result<Speed, String> {
         )),
     }
 }
-
-/// Builds the rayon pool for `--threads` (0 = all cores) and runs `f` inside it.
-pub fn with_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> anyhow::Result<T> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()?;
-    Ok(pool.install(f))
-}

@@ -109,8 +109,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         Some(path) => Scene::load(path)?,
         None => Scene::default_scene(),
     };
-    let threads = args.threads;
-    crate::with_threads(threads, || run_scene(&scene, &args))?
+    run_scene(&scene, &args)
 }
 
 fn frame_name(index: u64, format: Format) -> String {
@@ -308,8 +307,18 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
     let mut sim = backend::build(
         &scene.resolve()?,
         BackendKind::Cpu,
-        Threads::Count(rayon::current_num_threads()),
+        Threads::from_count(args.threads),
     )?;
+    // Meshing (splashsurf) runs on rayon too: a pool of the same size, apart from the
+    // backend's (a call into one pool from a worker of another busy-waits).
+    let mesh_pool = match &mesh_params {
+        Some(_) => Some(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(sim.threads())
+                .build()?,
+        ),
+        None => None,
+    };
     if args.overwrite {
         earlier.remove(&dir)?;
     }
@@ -325,7 +334,7 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
         } else {
             format!("{steps} steps of {} s", file.simulation.time_step)
         },
-        rayon::current_num_threads(),
+        sim.threads(),
         dir.display()
     );
     // Progress in steps, or in milliseconds of simulated time for adaptive runs.
@@ -344,7 +353,10 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
                 let frame_path = dir.join(&name);
                 let mesh_path = dir.join(crate::mesh::mesh_name(&frame_path, args.mesh_format));
                 let positions = sim.frame().positions;
-                crate::mesh::mesh_frame(&positions, params, &mesh_path, args.mesh_format)?;
+                let pool = mesh_pool.as_ref().expect("built with the mesh parameters");
+                pool.install(|| {
+                    crate::mesh::mesh_frame(&positions, params, &mesh_path, args.mesh_format)
+                })?;
             }
             pvd.push((sim.time(), name));
             if format == Format::Vtk {
@@ -450,7 +462,7 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
         cfl_exceeded_steps: cfl_steps,
         boundary_corrections: corrections,
         wall_clamps,
-        threads: rayon::current_num_threads(),
+        threads: sim.threads(),
         status: status.clone(),
     };
     let json = serde_json::to_string_pretty(&summary)?;

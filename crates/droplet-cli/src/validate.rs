@@ -170,13 +170,15 @@ pub fn validate(args: ValidateArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let labels = register_font();
-    let reports: Vec<CaseReport> = crate::with_threads(args.threads, || {
+    let threads = droplet::Threads::from_count(args.threads);
+    let reports: Vec<CaseReport> = {
         let mut out = Vec::new();
         for case in &cases {
             for &solver in &solvers {
                 eprintln!("validate: {case} with {} ...", solver_name(solver));
                 let t0 = std::time::Instant::now();
-                let r = run_case(case, solver, resolution, walls).expect("case names were checked");
+                let r = run_case(case, solver, resolution, walls, threads)
+                    .expect("case names were checked");
                 eprintln!(
                     "validate: {case} {}: {} in {:.1} s",
                     r.solver,
@@ -187,7 +189,7 @@ pub fn validate(args: ValidateArgs) -> anyhow::Result<()> {
             }
         }
         out
-    })?;
+    };
     let mut md = String::from("# Droplet validation report\n\n");
     let _ = writeln!(
         md,

@@ -227,6 +227,8 @@ pub trait Backend: Send + std::fmt::Debug {
     /// The obstacles and walls as boundary particles, if any, for front ends that draw
     /// them: world positions (m).
     fn boundary_positions(&self) -> Vec<[Real; 3]>;
+    /// Worker threads the backend steps with.
+    fn threads(&self) -> usize;
 }
 
 /// Builds a backend of `kind` from `setup`.
@@ -382,6 +384,10 @@ impl Backend for CpuBackend {
             average_neighbours: self.sim.average_neighbours(),
             memory_bytes: self.sim.heap_bytes(),
         }
+    }
+
+    fn threads(&self) -> usize {
+        self.pool.current_num_threads()
     }
 
     fn boundary_positions(&self) -> Vec<[Real; 3]> {

@@ -5,14 +5,14 @@
 //! tolerances, plus time series for plots. `droplet validate` writes the report; the test
 //! suite runs quick versions.
 
+use crate::BlowUp;
 use crate::Real;
 use crate::analysis::asphericity;
+use crate::backend::{self, Backend, BackendKind, Threads};
 use crate::boundary::WallModel;
 use crate::scene::Scene;
-use crate::solver::PressureSolver;
-use crate::BlowUp;
-use crate::backend::{self, Backend, BackendKind, Threads};
 use crate::setup::Setup;
+use crate::solver::PressureSolver;
 
 /// One measured quantity.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -123,12 +123,13 @@ pub fn run_case(
     solver: PressureSolver,
     resolution: Resolution,
     walls: WallModel,
+    threads: Threads,
 ) -> Option<CaseReport> {
     let mut r = match case {
-        "hydrostatic" => hydrostatic(solver, resolution, walls),
-        "dam_break" => dam_break(solver, resolution, walls),
-        "blob" => blob(solver, resolution, walls),
-        "oscillating_drop" => oscillating_drop(solver, resolution, walls),
+        "hydrostatic" => hydrostatic(solver, resolution, walls, threads),
+        "dam_break" => dam_break(solver, resolution, walls, threads),
+        "blob" => blob(solver, resolution, walls, threads),
+        "oscillating_drop" => oscillating_drop(solver, resolution, walls, threads),
         _ => return None,
     };
     r.walls = walls_name(walls).into();
@@ -230,22 +231,17 @@ pub fn known_deviation(
     })
 }
 
-fn build(text: &str) -> Box<dyn Backend> {
+fn build(text: &str, threads: Threads) -> Box<dyn Backend> {
     let setup = Scene::from_toml_str(text, "(validation)")
         .expect("validation scenes are valid")
         .resolve()
         .expect("resolves");
-    build_setup(&setup)
+    build_setup(&setup, threads)
 }
 
-/// The CPU backend with as many threads as the calling pool has.
-fn build_setup(setup: &Setup) -> Box<dyn Backend> {
-    backend::build(
-        setup,
-        BackendKind::Cpu,
-        Threads::Count(rayon::current_num_threads()),
-    )
-    .expect("builds")
+/// The CPU backend.
+fn build_setup(setup: &Setup, threads: Threads) -> Box<dyn Backend> {
+    backend::build(setup, BackendKind::Cpu, threads).expect("builds")
 }
 
 /// Positions in id order (m).
@@ -281,7 +277,12 @@ fn run_until(
 
 /// Hydrostatic column: pressure against depth after settling, against $p = \rho_0 g d$,
 /// and the average density error (WCSPH target 1 %, DFSPH 0.1 %).
-pub fn hydrostatic(solver: PressureSolver, resolution: Resolution, walls: WallModel) -> CaseReport {
+pub fn hydrostatic(
+    solver: PressureSolver,
+    resolution: Resolution,
+    walls: WallModel,
+    threads: Threads,
+) -> CaseReport {
     let (spacing, settle) = match resolution {
         Resolution::Quick => (0.025, 1.0),
         Resolution::Full => (0.0125, 2.0),
@@ -294,7 +295,7 @@ pub fn hydrostatic(solver: PressureSolver, resolution: Resolution, walls: WallMo
         solver_toml(solver, walls),
         -0.2 + height
     );
-    let mut sim = build(&text);
+    let mut sim = build(&text, threads);
     let g = 9.81;
     let rho_0 = 1000.0;
     let bins = 10;
@@ -411,7 +412,12 @@ pub const MARTIN_MOYCE_FRONT: [(f64, f64); 15] = [
 
 /// Dam break: a column a x 2a across the full depth of the box (a quasi-2D slab between
 /// the front and back walls); the surge front against Martin & Moyce for T <= 2.5.
-pub fn dam_break(solver: PressureSolver, resolution: Resolution, walls: WallModel) -> CaseReport {
+pub fn dam_break(
+    solver: PressureSolver,
+    resolution: Resolution,
+    walls: WallModel,
+    threads: Threads,
+) -> CaseReport {
     let (spacing, a): (f64, f64) = match resolution {
         Resolution::Quick => (0.025, 0.25),
         Resolution::Full => (0.0125, 0.25),
@@ -426,7 +432,7 @@ pub fn dam_break(solver: PressureSolver, resolution: Resolution, walls: WallMode
         wall + a,
         -0.5 + 2.0 * a
     );
-    let mut sim = build(&text);
+    let mut sim = build(&text, threads);
     let t_scale = (2.0 * g / a).sqrt();
     let t_end = 3.0 / t_scale;
     let mut simulated = vec![(0.0, 1.0)];
@@ -485,7 +491,12 @@ pub fn dam_break(solver: PressureSolver, resolution: Resolution, walls: WallMode
 /// and 0.03: a coarse ball reads higher and 3 s is short); full: the shipped
 /// `scenes/zero_gravity_blob.toml`
 /// (8,000 particles, spacing 0.01 m) and the same cube at spacing 0.0125 m (4,096), 10 s.
-pub fn blob(solver: PressureSolver, resolution: Resolution, walls: WallModel) -> CaseReport {
+pub fn blob(
+    solver: PressureSolver,
+    resolution: Resolution,
+    walls: WallModel,
+    threads: Threads,
+) -> CaseReport {
     let runs: &[(Real, Real, f64, Real, Real)] = match resolution {
         // (half size, spacing, duration, target reached, target from 3 s)
         Resolution::Quick => &[(0.05, 0.01, 3.0, 0.025, 0.03)],
@@ -507,7 +518,7 @@ pub fn blob(solver: PressureSolver, resolution: Resolution, walls: WallModel) ->
             0.3 / (2.0 * spacing),
             solver_toml(solver, walls).replace("sound_speed = 25.0", "sound_speed = 10.0")
         );
-        let mut sim = build(&text);
+        let mut sim = build(&text, threads);
         let c0 = sim.diagnostics().center_of_mass;
         let a0 = asphericity(&positions(sim.as_ref()), 512);
         let mut simulated = vec![(0.0, a0)];
@@ -589,6 +600,7 @@ pub fn oscillating_drop(
     solver: PressureSolver,
     resolution: Resolution,
     walls: WallModel,
+    threads: Threads,
 ) -> CaseReport {
     let (spacing, periods) = match resolution {
         Resolution::Quick => (0.0125, 1.25),
@@ -612,13 +624,16 @@ pub fn oscillating_drop(
         *vi = glam::Vec3A::new(-xi.x, -xi.y, 2.0 * xi.z) * eps;
     }
     // The free drop without boundary particles, whatever the walls.
-    let mut sim = build_setup(&Setup::new(
-        scene.params(),
-        scene.container(),
-        scene.gravity_mode(),
-        x,
-        v,
-    ));
+    let mut sim = build_setup(
+        &Setup::new(
+            scene.params(),
+            scene.container(),
+            scene.gravity_mode(),
+            x,
+            v,
+        ),
+        threads,
+    );
     let mut simulated = Vec::new();
     let result = run_until(sim.as_mut(), periods * period_ref, |s| {
         if s.step_count() % 20 == 0 {

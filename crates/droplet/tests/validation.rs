@@ -1,13 +1,21 @@
 //! Quick versions of the validation cases (`droplet validate --quick`), asserting the
 //! targets the solvers meet. The full report is `droplet validate`.
 
+use droplet::Threads;
 use droplet::boundary::WallModel;
 use droplet::solver::PressureSolver;
 use droplet::validation::{Resolution, run_case};
 
 /// A metric of a quick case on particle walls (the default of `droplet validate`).
 fn metric(case: &str, solver: PressureSolver, name: &str) -> f64 {
-    let r = run_case(case, solver, Resolution::Quick, WallModel::Particles).expect("known case");
+    let r = run_case(
+        case,
+        solver,
+        Resolution::Quick,
+        WallModel::Particles,
+        Threads::PerCore,
+    )
+    .expect("known case");
     assert!(r.failure.is_none(), "{case} {}: {:?}", r.solver, r.failure);
     r.metrics
         .iter()
@@ -26,6 +34,7 @@ fn dfsph_keeps_a_resting_column_at_its_density_tolerance_and_hydrostatic_pressur
         PressureSolver::Dfsph,
         Resolution::Quick,
         WallModel::Particles,
+        Threads::PerCore,
     )
     .expect("known case");
     assert!(r.failure.is_none(), "{:?}", r.failure);
@@ -50,6 +59,7 @@ fn the_seed_solver_rounds_the_zero_gravity_cube() {
         PressureSolver::Muller2003,
         Resolution::Quick,
         WallModel::Particles,
+        Threads::PerCore,
     )
     .unwrap();
     assert!(r.passed(), "{:?}", r.metrics);
