@@ -1,0 +1,354 @@
+//! The scene file model: what serde reads from the TOML text (unknown keys and wrong types
+//! are refused there; `validate.rs` checks the values).
+
+use super::DEFAULT_MAX_PARTICLES;
+use crate::Real;
+use crate::simulation::ViscosityKernel;
+use serde::Deserialize;
+
+/// `simulation` table.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimulationSection {
+    /// Distance between particles when fluid blocks are sampled (m). Default 0.02.
+    pub particle_spacing: Real,
+    /// Kernel support radius (m). Default 2 x particle_spacing (about 33 neighbours).
+    pub support_radius: Option<Real>,
+    /// Mass per particle (kg). Default: chosen so that the sampled lattice is at rest
+    /// density (see docs/method.md).
+    pub particle_mass: Option<Real>,
+    /// Time step (s). Default 5e-4.
+    pub time_step: Real,
+    /// Simulated duration for `droplet run` (s). Default 2.
+    pub duration: f64,
+    /// Refuse scenes with more fluid particles than this, or more boundary particles
+    /// (particle walls and obstacles, counted apart). Default 20 000 000.
+    pub max_particles: u64,
+}
+
+impl Default for SimulationSection {
+    fn default() -> Self {
+        Self {
+            particle_spacing: 0.02,
+            support_radius: None,
+            particle_mass: None,
+            time_step: 5e-4,
+            duration: 2.0,
+            max_particles: DEFAULT_MAX_PARTICLES,
+        }
+    }
+}
+
+/// `material` table.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct MaterialSection {
+    /// Rest density (kg/m^3). Default 1000.
+    pub rest_density: Real,
+    /// Stiffness k of P = k (rho - rho_0) (m^2/s^2). Default 1000.
+    pub stiffness: Real,
+    /// Dynamic viscosity (Pa s). Default 0.5.
+    pub viscosity: Real,
+    /// `muller2003` (default) or `poly6`.
+    pub viscosity_kernel: ViscosityKernel,
+    /// Surface tension coefficient (N/m). Default 0.
+    pub surface_tension: Real,
+    /// Colour-field normal length above which surface tension acts (1/m).
+    /// Default `simulation::default_surface_threshold(support_radius)`.
+    pub surface_threshold: Option<Real>,
+    /// Clamp negative pressures to zero. Default true (see docs/method.md).
+    pub clamp_negative_pressure: bool,
+    /// `akinci2013` (default), `color_field` (the seed's, as the paper writes it) or
+    /// `zorilla2020`.
+    pub surface_tension_method: crate::surface::SurfaceTensionMethod,
+    /// Adhesion to boundary particles of `akinci2013`, a multiple of its cohesion
+    /// coefficient. Default 0.
+    pub adhesion: Real,
+}
+
+impl Default for MaterialSection {
+    fn default() -> Self {
+        Self {
+            rest_density: 1000.0,
+            stiffness: 1000.0,
+            viscosity: 0.5,
+            viscosity_kernel: ViscosityKernel::Muller2003,
+            surface_tension: 0.0,
+            surface_threshold: None,
+            clamp_negative_pressure: true,
+            surface_tension_method: crate::surface::SurfaceTensionMethod::Akinci2013,
+            adhesion: 0.0,
+        }
+    }
+}
+
+/// `container` table: the cube box.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContainerSection {
+    /// Centre (m). Default [0, 0, 0].
+    pub center: [Real; 3],
+    /// Edge length (m). Default 1.
+    pub size: Real,
+    /// Restitution of the walls, 0..=1. Default 0.5.
+    pub restitution: Real,
+    /// Axis of the initial rotation. Default [0, 0, 1].
+    pub rotation_axis: [Real; 3],
+    /// Initial rotation angle about `rotation_axis` (degrees). Default 0.
+    pub rotation_degrees: Real,
+    /// Angular velocity (rad/s, world frame). Default [0, 0, 0].
+    pub angular_velocity: [Real; 3],
+}
+
+impl Default for ContainerSection {
+    fn default() -> Self {
+        Self {
+            center: [0.0; 3],
+            size: 1.0,
+            restitution: 0.5,
+            rotation_axis: [0.0, 0.0, 1.0],
+            rotation_degrees: 0.0,
+            angular_velocity: [0.0; 3],
+        }
+    }
+}
+
+/// `solver` table: the pressure solver and the time step control.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverSection {
+    /// `muller2003` (default), `wcsph` or `dfsph`.
+    pub pressure: crate::solver::PressureSolver,
+    /// Speed of sound of the Tait equation (m/s), WCSPH only. Default sqrt(stiffness).
+    pub sound_speed: Option<Real>,
+    /// CFL-bounded adaptive time step. Default: on for wcsph and dfsph, off for muller2003.
+    pub adaptive_time_step: Option<bool>,
+    /// Courant number of the adaptive step. Default 0.4.
+    pub cfl_number: Real,
+    /// Smallest adaptive step (s). Default 1e-6.
+    pub min_time_step: Real,
+    /// Largest adaptive step (s). Default 5e-3.
+    pub max_time_step: Real,
+    /// DFSPH: average compression to reach (fraction of rest density). Default 1e-3.
+    pub density_tolerance: Real,
+    /// DFSPH: average compression rate times dt to reach. Default 1e-3.
+    pub divergence_tolerance: Real,
+    /// DFSPH: iterations at most. Default 100.
+    pub max_iterations: u32,
+}
+
+impl Default for SolverSection {
+    fn default() -> Self {
+        let it = crate::solver::IterativeParams::default();
+        let ad = crate::solver::AdaptiveTimeStep::default();
+        Self {
+            pressure: crate::solver::PressureSolver::Muller2003,
+            sound_speed: None,
+            adaptive_time_step: None,
+            cfl_number: ad.cfl_number,
+            min_time_step: ad.min_time_step,
+            max_time_step: ad.max_time_step,
+            density_tolerance: it.density_tolerance,
+            divergence_tolerance: it.divergence_tolerance,
+            max_iterations: it.max_iterations,
+        }
+    }
+}
+
+/// Gravity mode names in scene files.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum GravityModeName {
+    /// `vector` is used as is.
+    Fixed,
+    /// No gravity.
+    Off,
+    /// `-magnitude * camera_up`, camera up set by the viewer each frame.
+    Camera,
+}
+
+/// `gravity` table.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct GravitySection {
+    /// `fixed` (default), `off` or `camera`.
+    pub mode: GravityModeName,
+    /// Gravity vector for `fixed` (m/s^2). Default [0, -9.81, 0].
+    pub vector: [Real; 3],
+}
+
+impl Default for GravitySection {
+    fn default() -> Self {
+        Self {
+            mode: GravityModeName::Fixed,
+            vector: [0.0, -9.81, 0.0],
+        }
+    }
+}
+
+/// Output formats of `droplet run`.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum OutputFormat {
+    /// Binary little-endian PLY.
+    Ply,
+    /// VTK XML PolyData (`.vtp`) plus a `.pvd` collection.
+    Vtk,
+}
+
+/// `output` table.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSection {
+    /// `ply` (default) or `vtk`.
+    pub format: OutputFormat,
+    /// Frames per simulated second. Default 30.
+    pub frames_per_second: Real,
+    /// Output directory, relative to the working directory. Default `out`.
+    pub directory: String,
+}
+
+impl Default for OutputSection {
+    fn default() -> Self {
+        Self {
+            format: OutputFormat::Ply,
+            frames_per_second: 30.0,
+            directory: "out".into(),
+        }
+    }
+}
+
+/// `boundary` table: how solids act on the fluid (`crate::boundary`).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct BoundarySection {
+    /// `planes` (default: the seed's reflecting walls) or `particles` (Akinci et al. 2012
+    /// boundary particles in layers from half a spacing outside each wall).
+    pub walls: crate::boundary::WallModel,
+    /// Spacing of the boundary particles (m). Default: `simulation.particle_spacing`.
+    pub spacing: Option<Real>,
+    /// Friction viscosity between fluid and solids (Pa s); 0 is free slip. Default:
+    /// `material.viscosity`.
+    pub viscosity: Option<Real>,
+}
+
+impl Default for BoundarySection {
+    fn default() -> Self {
+        Self {
+            walls: crate::boundary::WallModel::Planes,
+            spacing: None,
+            viscosity: None,
+        }
+    }
+}
+
+/// Shapes of obstacles.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ObstacleShape {
+    /// Axis-aligned box from `min` to `max`.
+    Box,
+    /// Ball of `radius` around `center`.
+    Sphere,
+    /// Closed cylinder: `center`, `radius`, `height`, `axis` (default [0, 1, 0]).
+    Cylinder,
+    /// Closed triangle mesh from `path` (OBJ or PLY), scaled by `scale` and moved by
+    /// `translate`.
+    Mesh,
+}
+
+/// One `[[obstacle]]`: a static solid in the box's frame (it turns with the box), sampled
+/// with boundary particles. Fluid is not placed inside it.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleBlock {
+    /// `box`, `sphere`, `cylinder` or `mesh`.
+    pub shape: ObstacleShape,
+    /// Box: lower corner (m).
+    pub min: Option<[Real; 3]>,
+    /// Box: upper corner (m).
+    pub max: Option<[Real; 3]>,
+    /// Sphere, cylinder: centre (m).
+    pub center: Option<[Real; 3]>,
+    /// Sphere, cylinder: radius (m).
+    pub radius: Option<Real>,
+    /// Cylinder: length along the axis (m).
+    pub height: Option<Real>,
+    /// Cylinder: axis direction. Default [0, 1, 0].
+    pub axis: Option<[Real; 3]>,
+    /// Mesh: file path, relative to the scene file's directory.
+    pub path: Option<String>,
+    /// Mesh: scale factor. Default 1.
+    pub scale: Option<Real>,
+    /// Mesh: translation after scaling (m). Default [0, 0, 0].
+    pub translate: Option<[Real; 3]>,
+}
+
+/// Shapes of fluid blocks.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Shape {
+    /// Axis-aligned box from `min` to `max`.
+    Box,
+    /// Ball of `radius` around `center`.
+    Sphere,
+}
+
+/// One `[[fluid]]` block: particles on a cubic lattice of `particle_spacing`.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FluidBlock {
+    /// `box` or `sphere`.
+    pub shape: Shape,
+    /// Box: lower corner (m).
+    pub min: Option<[Real; 3]>,
+    /// Box: upper corner (m).
+    pub max: Option<[Real; 3]>,
+    /// Sphere: centre (m).
+    pub center: Option<[Real; 3]>,
+    /// Sphere: radius (m).
+    pub radius: Option<Real>,
+    /// Initial velocity (m/s). Default [0, 0, 0].
+    #[serde(default)]
+    pub velocity: [Real; 3],
+}
+
+/// The deserialised scene file.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    /// Format version; must be 1.
+    pub version: u32,
+    /// Human-readable name.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Numerics.
+    #[serde(default)]
+    pub simulation: SimulationSection,
+    /// Fluid material.
+    #[serde(default)]
+    pub material: MaterialSection,
+    /// Pressure solver and time step control.
+    #[serde(default)]
+    pub solver: SolverSection,
+    /// Parameters of `material.surface_tension_method = "zorilla2020"`.
+    #[serde(default)]
+    pub zorilla2020: crate::surface::zorilla2020::Zorilla2020Section,
+    /// The box.
+    #[serde(default)]
+    pub container: ContainerSection,
+    /// Gravity.
+    #[serde(default)]
+    pub gravity: GravitySection,
+    /// Output of `droplet run`.
+    #[serde(default)]
+    pub output: OutputSection,
+    /// How solids act on the fluid.
+    #[serde(default)]
+    pub boundary: BoundarySection,
+    /// Static obstacles.
+    #[serde(default)]
+    pub obstacle: Vec<ObstacleBlock>,
+    /// Fluid blocks (at least one).
+    pub fluid: Vec<FluidBlock>,
+}
