@@ -582,14 +582,7 @@ fn estimate_particles(scene: &Scene) -> f64 {
         .file
         .fluid
         .iter()
-        .map(|b| {
-            let volume = match (b.min, b.max, b.radius) {
-                (Some(lo), Some(hi), _) => (0..3).map(|k| (hi[k] - lo[k]).abs() as f64).product(),
-                (_, _, Some(r)) => 4.0 / 3.0 * std::f64::consts::PI * (r as f64).powi(3),
-                _ => 0.0,
-            };
-            volume / s.powi(3)
-        })
+        .map(|b| b.volume() / s.powi(3))
         .sum()
 }
 

@@ -193,15 +193,22 @@ fn block() -> impl Strategy<Value = (String, Value)> {
                     "boundary"
                 }
                 2 | 3 => {
+                    // The keys the shape takes (a block is tagged by its shape and refuses
+                    // the keys of other shapes); an unknown shape gets all of them.
                     t.insert("shape".into(), Value::String(shape.into()));
-                    t.insert("min".into(), a);
-                    t.insert("max".into(), b);
-                    t.insert("center".into(), Value::Array(vec![Value::Float(0.0); 3]));
-                    t.insert("radius".into(), Value::Float(r));
-                    if shape == "cylinder" {
+                    let known = ["box", "sphere", "cylinder", "mesh"].contains(&shape);
+                    if shape == "box" || !known {
+                        t.insert("min".into(), a);
+                        t.insert("max".into(), b);
+                    }
+                    if shape == "sphere" || shape == "cylinder" || !known {
+                        t.insert("center".into(), Value::Array(vec![Value::Float(0.0); 3]));
+                        t.insert("radius".into(), Value::Float(r));
+                    }
+                    if shape == "cylinder" || !known {
                         t.insert("height".into(), Value::Float(2.0 * r));
                     }
-                    if shape == "mesh" {
+                    if shape == "mesh" || !known {
                         t.insert("path".into(), Value::String("meshes/ramp.obj".into()));
                     }
                     if kind == 2 { "obstacle" } else { "fluid" }

@@ -1,11 +1,14 @@
 //! A checked scene turned into the engine's objects: the container, the obstacles as
 //! solids, gravity, the fluid lattice, the parameters, and the [`Simulation`].
 
-use super::{GravityModeName, ObstacleBlock, ObstacleShape, Scene, SceneError, Shape};
+use super::{FluidBlock, GravityModeName, ObstacleBlock, Scene, SceneError};
 use crate::Real;
+use crate::boundary::Solid;
+use crate::boundary::shapes::MeshSolid;
 use crate::container::CubeBox;
 use crate::simulation::{GravityMode, Params, Simulation};
 use glam::{Quat, Vec3A};
+use std::path::Path;
 
 impl Scene {
     /// The container as described by the scene.
@@ -24,101 +27,16 @@ impl Scene {
     }
 
     /// The obstacles as solids (box frame); loads meshes. Errors name the obstacle's key.
-    pub fn solids(&self) -> Result<Vec<crate::boundary::Solid>, SceneError> {
-        use crate::boundary::Solid;
-        let mut out = Vec::new();
-        for (n, o) in self.file.obstacle.iter().enumerate() {
-            let key = |k: &str| format!("obstacle[{n}].{k}");
-            let finite3 = |v: [Real; 3]| v.iter().all(|c| c.is_finite());
-            let positive = |name: &str, v: Option<Real>| -> Result<Real, SceneError> {
-                match v {
-                    Some(v) if v.is_finite() && v > 0.0 => Ok(v),
-                    Some(v) => Err(self.error(
-                        &key(name),
-                        format!("{v} is not valid: must be positive (m)"),
-                    )),
-                    None => Err(self.error(&key("shape"), format!("this shape needs `{name}`"))),
-                }
-            };
-            let center = |o: &ObstacleBlock| -> Result<Vec3A, SceneError> {
-                match o.center {
-                    Some(c) if finite3(c) => Ok(Vec3A::from(c)),
-                    Some(c) => Err(self.error(&key("center"), format!("{c:?} must be finite (m)"))),
-                    None => Err(self.error(&key("shape"), "this shape needs `center` (m)")),
-                }
-            };
-            let solid = match o.shape {
-                ObstacleShape::Box => {
-                    let (Some(lo), Some(hi)) = (o.min, o.max) else {
-                        return Err(
-                            self.error(&key("shape"), "shape = \"box\" needs `min` and `max` (m)")
-                        );
-                    };
-                    if !finite3(lo) || !finite3(hi) || (0..3).any(|k| hi[k] <= lo[k]) {
-                        return Err(self.error(
-                            &key("max"),
-                            format!("{hi:?} must be finite and greater than min {lo:?} in every component"),
-                        ));
-                    }
-                    let (lo, hi) = (Vec3A::from(lo), Vec3A::from(hi));
-                    Solid::Box {
-                        center: 0.5 * (lo + hi),
-                        half_extents: 0.5 * (hi - lo),
-                    }
-                }
-                ObstacleShape::Sphere => Solid::Sphere {
-                    center: center(o)?,
-                    radius: positive("radius", o.radius)?,
-                },
-                ObstacleShape::Cylinder => {
-                    let axis = Vec3A::from(o.axis.unwrap_or([0.0, 1.0, 0.0]));
-                    if !axis.is_finite() || axis.length() < 1e-6 {
-                        return Err(self.error(
-                            &key("axis"),
-                            format!("{axis} must be a finite, non-zero direction"),
-                        ));
-                    }
-                    Solid::Cylinder {
-                        center: center(o)?,
-                        axis: axis.normalize(),
-                        radius: positive("radius", o.radius)?,
-                        half_height: 0.5 * positive("height", o.height)?,
-                    }
-                }
-                ObstacleShape::Mesh => {
-                    let Some(path) = &o.path else {
-                        return Err(self.error(
-                            &key("shape"),
-                            "shape = \"mesh\" needs `path` (an OBJ or PLY file)",
-                        ));
-                    };
-                    let scale = o.scale.unwrap_or(1.0);
-                    if !(scale.is_finite() && scale > 0.0) {
-                        return Err(self.error(
-                            &key("scale"),
-                            format!("{scale} is not valid: must be positive"),
-                        ));
-                    }
-                    let translate = o.translate.unwrap_or([0.0; 3]);
-                    if !finite3(translate) {
-                        return Err(self.error(
-                            &key("translate"),
-                            format!("{translate:?} must be finite (m)"),
-                        ));
-                    }
-                    let full = self.base_dir.join(path);
-                    let mesh = crate::boundary::shapes::MeshSolid::load(
-                        &full,
-                        scale,
-                        Vec3A::from(translate),
-                    )
-                    .map_err(|e| self.error(&key("path"), e))?;
-                    Solid::Mesh(mesh)
-                }
-            };
-            out.push(solid);
-        }
-        Ok(out)
+    pub fn solids(&self) -> Result<Vec<Solid>, SceneError> {
+        self.file
+            .obstacle
+            .iter()
+            .enumerate()
+            .map(|(n, block)| {
+                solid_of(block, &self.base_dir)
+                    .map_err(|(key, message)| self.error(&format!("obstacle[{n}].{key}"), message))
+            })
+            .collect()
     }
 
     /// The gravity mode as described by the scene.
@@ -140,14 +58,11 @@ impl Scene {
         let mut x = Vec::new();
         let mut v = Vec::new();
         for block in &self.file.fluid {
-            let (lo, hi) = match block.shape {
-                Shape::Box => (
-                    Vec3A::from(block.min.unwrap()),
-                    Vec3A::from(block.max.unwrap()),
-                ),
-                Shape::Sphere => {
-                    let c = Vec3A::from(block.center.unwrap());
-                    let r = block.radius.unwrap();
+            let (lo, hi) = match block {
+                FluidBlock::Box(b) => (Vec3A::from(b.min), Vec3A::from(b.max)),
+                FluidBlock::Sphere(b) => {
+                    let c = Vec3A::from(b.center);
+                    let r = b.radius;
                     (c - r, c + r)
                 }
             };
@@ -158,16 +73,15 @@ impl Scene {
                 for j in 0..ny {
                     for i in 0..nx {
                         let p = start + Vec3A::new(i as Real, j as Real, k as Real) * s;
-                        let inside = match block.shape {
-                            Shape::Box => true,
-                            Shape::Sphere => {
-                                (p - Vec3A::from(block.center.unwrap())).length()
-                                    <= block.radius.unwrap()
+                        let inside = match block {
+                            FluidBlock::Box(_) => true,
+                            FluidBlock::Sphere(b) => {
+                                (p - Vec3A::from(b.center)).length() <= b.radius
                             }
                         };
                         if inside {
                             x.push(p);
-                            v.push(Vec3A::from(block.velocity));
+                            v.push(Vec3A::from(block.velocity()));
                         }
                     }
                 }
@@ -290,4 +204,73 @@ impl Scene {
         let f = &self.file;
         ((1.0 / (f.output.frames_per_second * f.simulation.time_step)).round() as u64).max(1)
     }
+}
+
+/// The solid an `[[obstacle]]` block describes (box frame); a mesh is loaded from its path
+/// relative to `base_dir`. An error is the key in the block and what is wrong with it.
+fn solid_of(block: &ObstacleBlock, base_dir: &Path) -> Result<Solid, (&'static str, String)> {
+    let finite3 = |v: [Real; 3]| v.iter().all(|c| c.is_finite());
+    let positive = |key: &'static str, v: Real| {
+        if v.is_finite() && v > 0.0 {
+            Ok(v)
+        } else {
+            Err((key, format!("{v} is not valid: must be positive (m)")))
+        }
+    };
+    let center = |c: [Real; 3]| {
+        if finite3(c) {
+            Ok(Vec3A::from(c))
+        } else {
+            Err(("center", format!("{c:?} must be finite (m)")))
+        }
+    };
+    Ok(match block {
+        ObstacleBlock::Box(b) => {
+            let (lo, hi) = (b.min, b.max);
+            if !finite3(lo) || !finite3(hi) || (0..3).any(|k| hi[k] <= lo[k]) {
+                return Err((
+                    "max",
+                    format!("{hi:?} must be finite and greater than min {lo:?} in every component"),
+                ));
+            }
+            let (lo, hi) = (Vec3A::from(lo), Vec3A::from(hi));
+            Solid::Box {
+                center: 0.5 * (lo + hi),
+                half_extents: 0.5 * (hi - lo),
+            }
+        }
+        ObstacleBlock::Sphere(b) => Solid::Sphere {
+            center: center(b.center)?,
+            radius: positive("radius", b.radius)?,
+        },
+        ObstacleBlock::Cylinder(b) => {
+            let axis = Vec3A::from(b.axis);
+            if !axis.is_finite() || axis.length() < 1e-6 {
+                return Err((
+                    "axis",
+                    format!("{axis} must be a finite, non-zero direction"),
+                ));
+            }
+            Solid::Cylinder {
+                center: center(b.center)?,
+                axis: axis.normalize(),
+                radius: positive("radius", b.radius)?,
+                half_height: 0.5 * positive("height", b.height)?,
+            }
+        }
+        ObstacleBlock::Mesh(b) => {
+            if !(b.scale.is_finite() && b.scale > 0.0) {
+                return Err((
+                    "scale",
+                    format!("{} is not valid: must be positive", b.scale),
+                ));
+            }
+            if !finite3(b.translate) {
+                return Err(("translate", format!("{:?} must be finite (m)", b.translate)));
+            }
+            let mesh = MeshSolid::load(&base_dir.join(&b.path), b.scale, Vec3A::from(b.translate))
+                .map_err(|e| ("path", e))?;
+            Solid::Mesh(mesh)
+        }
+    })
 }

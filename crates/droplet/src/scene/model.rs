@@ -242,72 +242,134 @@ impl Default for BoundarySection {
     }
 }
 
-/// Shapes of obstacles.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum ObstacleShape {
-    /// Axis-aligned box from `min` to `max`.
-    Box,
-    /// Ball of `radius` around `center`.
-    Sphere,
-    /// Closed cylinder: `center`, `radius`, `height`, `axis` (default [0, 1, 0]).
-    Cylinder,
-    /// Closed triangle mesh from `path` (OBJ or PLY), scaled by `scale` and moved by
-    /// `translate`.
-    Mesh,
-}
-
 /// One `[[obstacle]]`: a static solid in the box's frame (it turns with the box), sampled
 /// with boundary particles. Fluid is not placed inside it.
+///
+/// Tagged by `shape`; each shape takes the keys of its variant's struct and no others.
+/// [`Scene::solids`](super::Scene::solids) resolves it into the one description of a solid,
+/// [`crate::boundary::Solid`].
 #[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct ObstacleBlock {
-    /// `box`, `sphere`, `cylinder` or `mesh`.
-    pub shape: ObstacleShape,
-    /// Box: lower corner (m).
-    pub min: Option<[Real; 3]>,
-    /// Box: upper corner (m).
-    pub max: Option<[Real; 3]>,
-    /// Sphere, cylinder: centre (m).
-    pub center: Option<[Real; 3]>,
-    /// Sphere, cylinder: radius (m).
-    pub radius: Option<Real>,
-    /// Cylinder: length along the axis (m).
-    pub height: Option<Real>,
-    /// Cylinder: axis direction. Default [0, 1, 0].
-    pub axis: Option<[Real; 3]>,
-    /// Mesh: file path, relative to the scene file's directory.
-    pub path: Option<String>,
-    /// Mesh: scale factor. Default 1.
-    pub scale: Option<Real>,
-    /// Mesh: translation after scaling (m). Default [0, 0, 0].
-    pub translate: Option<[Real; 3]>,
+#[serde(tag = "shape", rename_all = "snake_case")]
+pub enum ObstacleBlock {
+    /// `shape = "box"`: an axis-aligned box.
+    Box(ObstacleBox),
+    /// `shape = "sphere"`: a ball.
+    Sphere(ObstacleSphere),
+    /// `shape = "cylinder"`: a closed cylinder (with both caps).
+    Cylinder(ObstacleCylinder),
+    /// `shape = "mesh"`: a closed triangle mesh from an OBJ or PLY file.
+    Mesh(ObstacleMesh),
 }
 
-/// Shapes of fluid blocks.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum Shape {
-    /// Axis-aligned box from `min` to `max`.
-    Box,
-    /// Ball of `radius` around `center`.
-    Sphere,
-}
-
-/// One `[[fluid]]` block: particles on a cubic lattice of `particle_spacing`.
+/// The keys of `shape = "box"` obstacles.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
-pub struct FluidBlock {
-    /// `box` or `sphere`.
-    pub shape: Shape,
-    /// Box: lower corner (m).
-    pub min: Option<[Real; 3]>,
-    /// Box: upper corner (m).
-    pub max: Option<[Real; 3]>,
-    /// Sphere: centre (m).
-    pub center: Option<[Real; 3]>,
-    /// Sphere: radius (m).
-    pub radius: Option<Real>,
+pub struct ObstacleBox {
+    /// Lower corner (m).
+    pub min: [Real; 3],
+    /// Upper corner (m).
+    pub max: [Real; 3],
+}
+
+/// The keys of `shape = "sphere"` obstacles.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSphere {
+    /// Centre (m).
+    pub center: [Real; 3],
+    /// Radius (m).
+    pub radius: Real,
+}
+
+/// The keys of `shape = "cylinder"` obstacles.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleCylinder {
+    /// Centre of the axis segment (m).
+    pub center: [Real; 3],
+    /// Radius (m).
+    pub radius: Real,
+    /// Length along the axis (m).
+    pub height: Real,
+    /// Axis direction (need not be normalised). Default [0, 1, 0].
+    #[serde(default = "default_cylinder_axis")]
+    pub axis: [Real; 3],
+}
+
+fn default_cylinder_axis() -> [Real; 3] {
+    [0.0, 1.0, 0.0]
+}
+
+/// The keys of `shape = "mesh"` obstacles.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleMesh {
+    /// File path (OBJ or PLY), relative to the scene file's directory.
+    pub path: String,
+    /// Scale factor of the vertices. Default 1.
+    #[serde(default = "default_mesh_scale")]
+    pub scale: Real,
+    /// Translation after scaling (m). Default [0, 0, 0].
+    #[serde(default)]
+    pub translate: [Real; 3],
+}
+
+fn default_mesh_scale() -> Real {
+    1.0
+}
+
+/// One `[[fluid]]` block: particles on a cubic lattice of `particle_spacing`, filling the
+/// shape that `shape` names. Tagged by `shape`; each shape takes the keys of its variant's
+/// struct and no others.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(tag = "shape", rename_all = "snake_case")]
+pub enum FluidBlock {
+    /// `shape = "box"`: an axis-aligned box.
+    Box(FluidBox),
+    /// `shape = "sphere"`: a ball.
+    Sphere(FluidSphere),
+}
+
+impl FluidBlock {
+    /// Initial velocity of the block's particles (m/s).
+    pub fn velocity(&self) -> [Real; 3] {
+        match self {
+            FluidBlock::Box(b) => b.velocity,
+            FluidBlock::Sphere(b) => b.velocity,
+        }
+    }
+
+    /// Volume of the block (m^3): the box's edge lengths multiplied, or the ball's
+    /// volume (for a box whose `max` exceeds `min` in every component, as validated).
+    pub fn volume(&self) -> f64 {
+        match self {
+            FluidBlock::Box(b) => (0..3).map(|k| (b.max[k] - b.min[k]) as f64).product(),
+            FluidBlock::Sphere(b) => 4.0 / 3.0 * std::f64::consts::PI * (b.radius as f64).powi(3),
+        }
+    }
+}
+
+/// The keys of `shape = "box"` fluid blocks.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FluidBox {
+    /// Lower corner (m).
+    pub min: [Real; 3],
+    /// Upper corner (m).
+    pub max: [Real; 3],
+    /// Initial velocity (m/s). Default [0, 0, 0].
+    #[serde(default)]
+    pub velocity: [Real; 3],
+}
+
+/// The keys of `shape = "sphere"` fluid blocks.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FluidSphere {
+    /// Centre (m).
+    pub center: [Real; 3],
+    /// Radius (m).
+    pub radius: Real,
     /// Initial velocity (m/s). Default [0, 0, 0].
     #[serde(default)]
     pub velocity: [Real; 3],

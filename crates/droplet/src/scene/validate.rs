@@ -1,7 +1,9 @@
 //! Value checks that serde cannot express (positive where they must be, fluid inside the
 //! box, particle and boundary budgets); each error names the key and its line.
 
-use super::{MAX_SUPPORT_RATIO, SCENE_VERSION, Scene, SceneError, Shape};
+use super::{
+    FluidBlock, FluidBox, FluidSphere, MAX_SUPPORT_RATIO, SCENE_VERSION, Scene, SceneError,
+};
 use glam::Vec3A;
 
 impl Scene {
@@ -193,29 +195,23 @@ impl Scene {
         let mut total: f64 = 0.0;
         for (b, block) in f.fluid.iter().enumerate() {
             let key = |k: &str| format!("fluid[{b}].{k}");
-            let (lo, hi, volume) = match block.shape {
-                Shape::Box => {
-                    let (Some(lo), Some(hi)) = (block.min, block.max) else {
-                        return Err(
-                            self.error(&key("shape"), "shape = \"box\" needs `min` and `max` (m)")
-                        );
-                    };
+            let (lo, hi, volume) = match block {
+                FluidBlock::Box(FluidBox {
+                    min: lo, max: hi, ..
+                }) => {
+                    let (lo, hi) = (*lo, *hi);
                     if (0..3).any(|k| hi[k] <= lo[k] || hi[k].is_nan() || lo[k].is_nan()) {
                         return Err(self.error(
                             &key("max"),
                             format!("{hi:?} must be greater than min {lo:?} in every component"),
                         ));
                     }
-                    let v = (0..3).map(|k| (hi[k] - lo[k]) as f64).product::<f64>();
-                    (Vec3A::from(lo), Vec3A::from(hi), v)
+                    (Vec3A::from(lo), Vec3A::from(hi), block.volume())
                 }
-                Shape::Sphere => {
-                    let (Some(c), Some(radius)) = (block.center, block.radius) else {
-                        return Err(self.error(
-                            &key("shape"),
-                            "shape = \"sphere\" needs `center` (m) and `radius` (m)",
-                        ));
-                    };
+                FluidBlock::Sphere(FluidSphere {
+                    center: c, radius, ..
+                }) => {
+                    let (c, radius) = (*c, *radius);
                     if !(radius.is_finite() && radius > 0.0) {
                         return Err(self.error(
                             &key("radius"),
@@ -223,11 +219,7 @@ impl Scene {
                         ));
                     }
                     let c = Vec3A::from(c);
-                    (
-                        c - radius,
-                        c + radius,
-                        4.0 / 3.0 * std::f64::consts::PI * (radius as f64).powi(3),
-                    )
+                    (c - radius, c + radius, block.volume())
                 }
             };
             if !lo.is_finite() || !hi.is_finite() {
@@ -240,7 +232,7 @@ impl Scene {
                     if corner & 2 == 0 { lo.y } else { hi.y },
                     if corner & 4 == 0 { lo.z } else { hi.z },
                 );
-                if block.shape == Shape::Box && !container.contains(p) {
+                if matches!(block, FluidBlock::Box(_)) && !container.contains(p) {
                     return Err(self.error(
                         &key("max"),
                         format!(
@@ -251,7 +243,7 @@ impl Scene {
                     ));
                 }
             }
-            if block.shape == Shape::Sphere {
+            if matches!(block, FluidBlock::Sphere(_)) {
                 let c = 0.5 * (lo + hi);
                 let radius = 0.5 * (hi.x - lo.x);
                 let y = container.orientation.inverse() * (c - container.center);
