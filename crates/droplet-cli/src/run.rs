@@ -2,22 +2,13 @@
 
 use crate::progress::Progress;
 use anyhow::{Context, bail};
-use clap::{Args, ValueEnum};
+use clap::Args;
 use droplet::Simulation;
 use droplet::io;
 use droplet::scene::{OutputFormat, Scene};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-
-/// Frame file format.
-#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
-pub enum Format {
-    /// Binary little-endian PLY (`frame_000000.ply`), properties x y z vx vy vz density pressure.
-    Ply,
-    /// VTK XML PolyData (`frame_000000.vtp`) plus `frames.pvd` for ParaView.
-    Vtk,
-}
 
 /// Options of `droplet run`.
 #[derive(Args, Debug)]
@@ -44,7 +35,7 @@ pub struct RunArgs {
     pub overwrite: bool,
     /// Frame format (default: the scene's `output.format`, `ply`).
     #[arg(long, value_enum)]
-    pub format: Option<Format>,
+    pub format: Option<OutputFormat>,
     /// Write a frame every K steps (default: from the scene's `output.frames_per_second`).
     #[arg(long, value_name = "K")]
     pub every: Option<u64>,
@@ -113,20 +104,25 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     crate::with_threads(threads, || run_scene(&scene, &args))?
 }
 
-fn frame_name(index: u64, format: Format) -> String {
+fn frame_name(index: u64, format: OutputFormat) -> String {
     match format {
-        Format::Ply => format!("frame_{index:06}.ply"),
-        Format::Vtk => format!("frame_{index:06}.vtp"),
+        OutputFormat::Ply => format!("frame_{index:06}.ply"),
+        OutputFormat::Vtk => format!("frame_{index:06}.vtp"),
     }
 }
 
-fn write_frame(dir: &Path, index: u64, format: Format, sim: &Simulation) -> anyhow::Result<String> {
+fn write_frame(
+    dir: &Path,
+    index: u64,
+    format: OutputFormat,
+    sim: &Simulation,
+) -> anyhow::Result<String> {
     let name = frame_name(index, format);
     let path = dir.join(&name);
     let frame = sim.frame();
     match format {
-        Format::Ply => io::ply::save_frame(&path, &frame),
-        Format::Vtk => io::vtk::save_frame(&path, &frame),
+        OutputFormat::Ply => io::ply::save_frame(&path, &frame),
+        OutputFormat::Vtk => io::vtk::save_frame(&path, &frame),
     }
     .with_context(|| format!("writing {}", path.display()))?;
     Ok(name)
@@ -284,10 +280,7 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    let format = args.format.unwrap_or(match file.output.format {
-        OutputFormat::Ply => Format::Ply,
-        OutputFormat::Vtk => Format::Vtk,
-    });
+    let format = args.format.unwrap_or(file.output.format);
     let dir = args
         .out
         .clone()
@@ -338,7 +331,7 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
                 crate::mesh::mesh_frame(&positions, params, &mesh_path, args.mesh_format)?;
             }
             pvd.push((sim.time(), name));
-            if format == Format::Vtk {
+            if format == OutputFormat::Vtk {
                 io::vtk::save_collection(&dir.join("frames.pvd"), &pvd)?;
             }
             *frames += 1;

@@ -186,13 +186,15 @@ impl Default for GravitySection {
     }
 }
 
-/// Output formats of `droplet run`.
+/// Frame file formats of `droplet run` (`output.format`, and its `--format`: with the
+/// `clap` feature this is a `clap::ValueEnum`, whose help the variants' docs are).
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum OutputFormat {
-    /// Binary little-endian PLY.
+    /// Binary little-endian PLY (`frame_000000.ply`), properties x y z vx vy vz density pressure.
     Ply,
-    /// VTK XML PolyData (`.vtp`) plus a `.pvd` collection.
+    /// VTK XML PolyData (`frame_000000.vtp`) plus `frames.pvd` for ParaView.
     Vtk,
 }
 
