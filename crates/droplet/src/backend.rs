@@ -11,7 +11,7 @@ use crate::setup::Setup;
 use crate::simulation::{BlowUp, Frame, GravityMode, Params, Simulation, StageTimings, StepReport};
 use crate::solver::PressureSolver;
 use crate::surface::SurfaceTensionMethod;
-use glam::{Quat, Vec3A};
+use glam::{Quat, Vec3A, Vec4};
 
 /// Which backend to build.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -158,9 +158,11 @@ pub enum Control {
     /// The camera's up vector, for [`GravityMode::FollowCamera`] (ignored if zero or not
     /// finite).
     CameraUp(Vec3A),
-    /// The box's orientation (normalised by the backend) and angular velocity (rad/s).
+    /// The box's orientation and angular velocity (rad/s).
     BoxPose {
-        /// Orientation.
+        /// Orientation; need not be normalised (the backend normalises it, also when its
+        /// components are near the limits of `f32`). One that is zero or not finite
+        /// leaves the orientation as it is.
         orientation: Quat,
         /// Angular velocity (rad/s).
         angular_velocity: Vec3A,
@@ -227,6 +229,10 @@ pub trait Backend: Send + std::fmt::Debug {
     /// The obstacles and walls as boundary particles, if any, for front ends that draw
     /// them: world positions (m).
     fn boundary_positions(&self) -> Vec<[Real; 3]>;
+    /// Per fluid particle, in id order (as [`Backend::frame`]): 1 if it received a
+    /// surface-tension force in the last step, else 0 (all 0 without surface tension);
+    /// for front ends that colour the surface.
+    fn surface_flags(&self) -> Vec<u8>;
 }
 
 /// Builds a backend of `kind` from `setup`.
@@ -321,7 +327,12 @@ impl Backend for CpuBackend {
                 orientation,
                 angular_velocity,
             } => {
-                self.sim.container.orientation = orientation.normalize();
+                // Scaled by its largest component first: the squared length of components
+                // near 1e20 overflows in f32 (a fuzzed viewer control turned the box into NaN).
+                let largest = Vec4::from(orientation).abs().max_element();
+                if orientation.is_finite() && largest > 0.0 {
+                    self.sim.container.orientation = (orientation / largest).normalize();
+                }
                 self.sim.container.angular_velocity = angular_velocity;
             }
             Control::Params(params) => {
@@ -389,6 +400,14 @@ impl Backend for CpuBackend {
             .boundary()
             .map(|b| b.positions().iter().map(|&p| p.into()).collect())
             .unwrap_or_default()
+    }
+
+    fn surface_flags(&self) -> Vec<u8> {
+        let mut flags = vec![0; self.sim.len()];
+        for (&id, &f) in self.sim.ids().iter().zip(self.sim.surface_flags()) {
+            flags[id as usize] = f;
+        }
+        flags
     }
 }
 
@@ -494,6 +513,49 @@ mod tests {
         p.viscosity = 3.0;
         b.apply(Control::Params(p)).unwrap();
         assert_eq!(b.params().viscosity, 3.0);
+    }
+
+    /// A box pose with components near the limits of f32 is normalised, not turned into
+    /// NaN; a zero or non-finite one leaves the orientation as it was.
+    #[test]
+    fn box_poses_are_normalised_robustly() {
+        let mut b = build(&setup(), BackendKind::Cpu, Threads::Count(1)).unwrap();
+        let pose = |orientation| Control::BoxPose {
+            orientation,
+            angular_velocity: Vec3A::ZERO,
+        };
+        b.apply(pose(Quat::from_xyzw(1e30, -1.0, 1.0, 1e-30)))
+            .unwrap();
+        let o = b.container().orientation;
+        assert!((o.x - 1.0).abs() < 1e-6 && o.is_normalized(), "{o}");
+        for bad in [
+            Quat::from_xyzw(0.0, 0.0, 0.0, 0.0),
+            Quat::from_xyzw(f32::NAN, 0.0, 0.0, 1.0),
+        ] {
+            b.apply(pose(bad)).unwrap();
+            assert_eq!(b.container().orientation, o);
+        }
+    }
+
+    /// Surface flags come in id order, one per particle, like the frame.
+    #[test]
+    fn surface_flags_are_one_per_particle_in_id_order() {
+        let mut s = setup();
+        s.params.surface_tension = 0.5;
+        let mut b = CpuBackend::new(&s, Threads::Count(1)).unwrap();
+        for _ in 0..5 {
+            b.step().unwrap();
+        }
+        let flags = b.surface_flags();
+        assert_eq!(flags.len(), b.len());
+        let sim = b.simulation();
+        for (slot, &id) in sim.ids().iter().enumerate() {
+            assert_eq!(flags[id as usize], sim.surface_flags()[slot]);
+        }
+        assert!(
+            flags.contains(&1) && flags.contains(&0),
+            "a block has a surface"
+        );
     }
 
     #[test]
