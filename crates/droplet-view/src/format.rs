@@ -159,11 +159,12 @@ pub fn encoded_len(n: usize, encoding: Encoding, with_attribute: bool) -> usize 
     len
 }
 
-/// Appends one encoded frame to `out` (which is cleared first). `attribute`, if given,
-/// must have one value per position; a length mismatch writes no attribute.
-pub fn encode_frame(
+/// Appends one encoded frame to `out` (which is cleared first). `positions` are
+/// `Vec3A`s or `[f32; 3]`s (a backend's [`droplet::Frame`]). `attribute`, if given, must
+/// have one value per position; a length mismatch writes no attribute.
+pub fn encode_frame<P: Copy + Into<Vec3A>>(
     info: &FrameInfo,
-    positions: &[Vec3A],
+    positions: &[P],
     attribute: Option<(AttributeKind, &[f32])>,
     encoding: Encoding,
     out: &mut Vec<u8>,
@@ -216,6 +217,7 @@ pub fn encode_frame(
         let extent = Vec3A::from(hi) - lo;
         let scale = Vec3A::select(extent.cmpgt(Vec3A::ZERO), 65535.0 / extent, Vec3A::ZERO);
         for (chunk, &p) in positions_out.chunks_exact_mut(6).zip(positions) {
+            let p: Vec3A = p.into();
             // Round to nearest as `trunc(x + 0.5)` (x >= 0 after the clamp); NaN clamps to
             // NaN and `as u16` turns it into 0.
             let q = ((p - lo) * scale + 0.5).clamp(Vec3A::ZERO, Vec3A::splat(65535.0));
@@ -225,6 +227,7 @@ pub fn encode_frame(
         }
     } else {
         for (chunk, &p) in positions_out.chunks_exact_mut(12).zip(positions) {
+            let p: Vec3A = p.into();
             chunk[0..4].copy_from_slice(&p.x.to_le_bytes());
             chunk[4..8].copy_from_slice(&p.y.to_le_bytes());
             chunk[8..12].copy_from_slice(&p.z.to_le_bytes());
@@ -606,7 +609,7 @@ mod tests {
     fn no_attribute_and_empty_frames_are_valid() {
         let info = golden_input().0;
         let mut out = Vec::new();
-        encode_frame(&info, &[], None, Encoding::COMPACT, &mut out);
+        encode_frame::<Vec3A>(&info, &[], None, Encoding::COMPACT, &mut out);
         assert_eq!(out.len(), HEADER_BYTES);
         let d = decode_frame(&out).unwrap();
         assert!(d.positions.is_empty() && d.attribute.is_none());

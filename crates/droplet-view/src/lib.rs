@@ -36,7 +36,7 @@ pub struct ViewOptions {
     pub scene: Option<PathBuf>,
     /// TCP port on 127.0.0.1; 0 picks a free port.
     pub port: u16,
-    /// Simulation threads; 0 uses all cores.
+    /// The backend's worker threads; 0 uses one per core.
     pub threads: usize,
     /// Directory of the built page; `None` uses `viewer/dist` of this repository.
     pub assets: Option<PathBuf>,
@@ -139,12 +139,9 @@ pub fn start(opts: ViewOptions) -> anyhow::Result<RunningServer> {
         );
     }
     let scenes_json: String = serde_json::to_string(&scene_list.message())?;
-    let runner = sim::Runner::new(scene_list, name, scene, opts.speed)?;
+    let threads = droplet::Threads::from_count(opts.threads);
+    let runner = sim::Runner::new(scene_list, name, scene, opts.speed, threads)?;
 
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(opts.threads)
-        .thread_name(|i| format!("droplet-sim-{i}"))
-        .build()?;
     let (command_tx, command_rx) = std::sync::mpsc::sync_channel(256);
     let (frame_tx, frame_rx) = watch::channel(None);
     let (state_tx, state_rx) = watch::channel(axum::extract::ws::Utf8Bytes::from_static("{}"));
@@ -159,7 +156,7 @@ pub fn start(opts: ViewOptions) -> anyhow::Result<RunningServer> {
     };
     let sim_thread = std::thread::Builder::new()
         .name("droplet-sim".into())
-        .spawn(move || pool.install(|| sim::run(runner, command_rx, outputs)))?;
+        .spawn(move || sim::run(runner, command_rx, outputs))?;
 
     let shared = Arc::new(server::Shared {
         commands: command_tx.clone(),
