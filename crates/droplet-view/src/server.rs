@@ -9,6 +9,8 @@ use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
 use axum::http::StatusCode;
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
+use futures_util::stream::{SplitSink, SplitStream};
+use futures_util::{SinkExt, StreamExt};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -86,7 +88,7 @@ async fn ws_handler(ws: WebSocketUpgrade, State(shared): State<Arc<Shared>>) -> 
 }
 
 /// Sends with a timeout; `Err` is the reason to drop the client.
-async fn send(socket: &mut WebSocket, message: Message) -> Result<(), String> {
+async fn send(socket: &mut SplitSink<WebSocket, Message>, message: Message) -> Result<(), String> {
     match tokio::time::timeout(SEND_TIMEOUT, socket.send(message)).await {
         Ok(Ok(())) => Ok(()),
         Ok(Err(e)) => Err(format!("send failed: {e}")),
@@ -95,9 +97,66 @@ async fn send(socket: &mut WebSocket, message: Message) -> Result<(), String> {
 }
 
 /// One connection: forwards the latest frame and state (dropping the ones a slow client
-/// missed), events and replies; passes controls to the simulation thread. Returns why it
-/// ended.
-async fn client(mut socket: WebSocket, shared: &Shared, id: u64) -> String {
+/// missed), events and replies; passes controls to the simulation thread. Reading and
+/// writing run side by side, so a control is applied while a large frame is still on its
+/// way to a slow client (they used to wait behind it: ~7 s at 3 page frames/s). Returns
+/// why it ended.
+async fn client(socket: WebSocket, shared: &Shared, id: u64) -> String {
+    let (mut sink, stream) = socket.split();
+    let (reply_tx, reply_rx) = mpsc::channel::<Utf8Bytes>(32);
+    if let Err(e) = send(&mut sink, Message::Text(shared.scenes.clone())).await {
+        return e;
+    }
+    tokio::select! {
+        reason = read_controls(stream, shared, id, &reply_tx) => reason,
+        reason = write_updates(sink, shared, id, reply_rx) => reason,
+    }
+}
+
+/// The reading half: controls to the simulation thread, immediate replies to the writer.
+async fn read_controls(
+    mut stream: SplitStream<WebSocket>,
+    shared: &Shared,
+    id: u64,
+    reply_tx: &mpsc::Sender<Utf8Bytes>,
+) -> String {
+    loop {
+        let reply = match stream.next().await {
+            None => return "closed".into(),
+            Some(Err(e)) => return format!("receive error: {e}"),
+            Some(Ok(Message::Close(frame))) => {
+                return match frame {
+                    Some(f) => format!("closed ({} {})", f.code, f.reason),
+                    None => "closed".into(),
+                };
+            }
+            Some(Ok(Message::Text(text))) => match handle_text(shared, id, text.as_str(), reply_tx)
+            {
+                Some(reply) => reply,
+                None => continue,
+            },
+            Some(Ok(Message::Binary(data))) => {
+                crate::log(&format!(
+                    "client {id}: binary message of {} bytes rejected",
+                    data.len()
+                ));
+                error_json(None, "binary messages are not accepted; send JSON text").into()
+            }
+            Some(Ok(_)) => continue, // ping/pong: answered by the transport
+        };
+        if reply_tx.send(reply).await.is_err() {
+            return "closed".into();
+        }
+    }
+}
+
+/// The writing half: the latest frame, state and geometry, events and replies.
+async fn write_updates(
+    mut sink: SplitSink<WebSocket, Message>,
+    shared: &Shared,
+    id: u64,
+    mut reply_rx: mpsc::Receiver<Utf8Bytes>,
+) -> String {
     let mut frames = shared.frames.clone();
     let mut states = shared.states.clone();
     let mut geometry = shared.geometry.clone();
@@ -105,35 +164,8 @@ async fn client(mut socket: WebSocket, shared: &Shared, id: u64) -> String {
     states.mark_changed();
     geometry.mark_changed();
     let mut events = shared.events.subscribe();
-    let (reply_tx, mut reply_rx) = mpsc::channel::<Utf8Bytes>(32);
-
-    if let Err(e) = send(&mut socket, Message::Text(shared.scenes.clone())).await {
-        return e;
-    }
     loop {
         let outgoing = tokio::select! {
-            incoming = socket.recv() => match incoming {
-                None => return "closed".into(),
-                Some(Err(e)) => return format!("receive error: {e}"),
-                Some(Ok(Message::Close(frame))) => {
-                    return match frame {
-                        Some(f) => format!("closed ({} {})", f.code, f.reason),
-                        None => "closed".into(),
-                    }
-                }
-                Some(Ok(Message::Text(text))) => match handle_text(shared, id, text.as_str(), &reply_tx) {
-                    Some(reply) => Message::Text(reply),
-                    None => continue,
-                },
-                Some(Ok(Message::Binary(data))) => {
-                    crate::log(&format!(
-                        "client {id}: binary message of {} bytes rejected",
-                        data.len()
-                    ));
-                    Message::Text(error_json(None, "binary messages are not accepted; send JSON text").into())
-                }
-                Some(Ok(_)) => continue, // ping/pong: answered by the transport
-            },
             changed = frames.changed() => {
                 if changed.is_err() {
                     return "server shutting down".into();
@@ -166,7 +198,7 @@ async fn client(mut socket: WebSocket, shared: &Shared, id: u64) -> String {
             },
             Some(reply) = reply_rx.recv() => Message::Text(reply),
         };
-        if let Err(e) = send(&mut socket, outgoing).await {
+        if let Err(e) = send(&mut sink, outgoing).await {
             return e;
         }
     }
