@@ -43,6 +43,7 @@ impl Simulation {
             viscosity_kernel: Viscosity::new(self.params.support_radius),
             params: self.params,
             gravity,
+            tait: self.params.pressure_solver.model().force == PressureForce::TaitPoly6,
         };
         p.surface_flag.resize(n, 0);
         let (x, v, pressure, volume, density) = (&p.x, &p.v, &p.pressure, &p.volume, &p.density);
@@ -129,6 +130,8 @@ struct ForceContext {
     viscosity_kernel: Viscosity,
     params: Params,
     gravity: Vec3A,
+    /// The solver's pressure force is Tait's (chosen once per pass, not per particle).
+    tait: bool,
 }
 
 impl ForceContext {
@@ -173,7 +176,7 @@ impl ForceContext {
             rho_i: density[i],
             density,
         };
-        let tait = self.params.pressure_solver.model().force == PressureForce::TaitPoly6;
+        let tait = self.tait;
         let poly6_viscosity = self.params.viscosity_kernel == ViscosityKernel::Poly6;
         let (sums, term_sums) = match (poly6_viscosity, tait) {
             (false, false) => self.lane_sums::<T, false, false>(&n, term),
@@ -212,7 +215,7 @@ impl ForceContext {
         let rho_0 = self.params.rest_density;
         let pressure_factor = -rho_0 * p_i / (rho_i * rho_i);
         let friction = self.params.boundary_viscosity / rho_i;
-        let tait_form = self.params.pressure_solver.model().force == PressureForce::TaitPoly6;
+        let tait_form = self.tait;
         let mut a = Vec3A::ZERO;
         for &k in near {
             let k = k as usize;
@@ -485,6 +488,7 @@ mod tests {
                     ..Params::default()
                 },
                 gravity: Vec3A::ZERO,
+                tait: false,
             };
             for variant in 0..8 {
                 let (tension, poly6_visc, tait) =
