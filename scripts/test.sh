@@ -11,6 +11,7 @@ if [ "${1:-}" = "--long" ]; then
 fi
 
 echo "== format and lints"
+python3 scripts/module_cycles.py > /dev/null
 cargo fmt --all -- --check
 cargo clippy --release --workspace --all-targets -- -D warnings
 

@@ -82,9 +82,13 @@ pub struct StageNs {
     pub grid_and_sort: f64,
     /// Density and equation of state.
     pub density: f64,
-    /// Pressure, viscosity, surface tension, gravity.
+    /// Pressure, viscosity, fused surface tension, gravity.
     pub forces: f64,
-    /// Symplectic Euler, box, health checks.
+    /// A surface-tension stage of its own (akinci2013, zorilla2020, ...).
+    pub surface_tension: f64,
+    /// DFSPH's divergence and density solves.
+    pub pressure_solve: f64,
+    /// Time step, symplectic Euler, box, health checks.
     pub integration: f64,
     /// Sum.
     pub total: f64,
@@ -130,7 +134,7 @@ fn peak_rss_bytes() -> Option<f64> {
 fn run_case(n: usize, args: &BenchArgs) -> anyhow::Result<CaseResult> {
     let scene = dam_break_scene(n, !args.no_surface_tension, &args.solver, &args.walls)?;
     let mut sim = droplet::backend::build(
-        &scene.resolve()?,
+        scene.resolve()?,
         droplet::BackendKind::Cpu,
         droplet::Threads::from_count(args.threads),
     )?;
@@ -176,6 +180,8 @@ fn run_case(n: usize, args: &BenchArgs) -> anyhow::Result<CaseResult> {
             grid_and_sort: per(t.grid_and_sort),
             density: per(t.density),
             forces: per(t.forces),
+            surface_tension: per(t.surface_tension),
+            pressure_solve: per(t.pressure_solve),
             integration: per(t.integration),
             total: per(t.total()),
         },
@@ -208,7 +214,7 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "{:>10} {:>7} {:>14} {:>14} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>9} {:>9}",
+        "{:>10} {:>7} {:>14} {:>14} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>9} {:>9}",
         "particles",
         "threads",
         "p-steps/s",
@@ -218,6 +224,8 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
         "grid ns",
         "dens ns",
         "force ns",
+        "surf ns",
+        "solve ns",
         "integ ns",
         "neigh",
         "heap B/p",
@@ -233,7 +241,7 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
             _ => "-".into(),
         };
         println!(
-            "{:>10} {:>7} {:>14.4e} {:>14.4e} {:>9.3} {:>9} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>7.1} {:>9.1} {:>9}",
+            "{:>10} {:>7} {:>14.4e} {:>14.4e} {:>9.3} {:>9} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>7.1} {:>9.1} {:>9}",
             r.particles,
             r.threads,
             r.particle_steps_per_second,
@@ -243,6 +251,8 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
             s.grid_and_sort,
             s.density,
             s.forces,
+            s.surface_tension,
+            s.pressure_solve,
             s.integration,
             r.average_neighbours,
             r.heap_bytes_per_particle,

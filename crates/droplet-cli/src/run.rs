@@ -293,7 +293,7 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
         .with_context(|| format!("creating output directory {}", dir.display()))?;
 
     let mut sim = backend::build(
-        &scene.resolve()?,
+        scene.resolve()?,
         BackendKind::Cpu,
         Threads::from_count(args.threads),
     )?;

@@ -23,7 +23,8 @@ fn main() {
     }
     let t = sim.timings();
     eprintln!(
-        "stage seconds: grid {:.2}, density {:.2}, surface {:.2}, forces {:.2}, integration {:.2}",
-        t.grid_and_sort, t.density, t.surface_tension, t.forces, t.integration
+        "stage seconds: grid {:.2}, density {:.2}, surface {:.2}, forces {:.2}, pressure solve {:.2}, \
+         integration {:.2}",
+        t.grid_and_sort, t.density, t.surface_tension, t.forces, t.pressure_solve, t.integration
     );
 }

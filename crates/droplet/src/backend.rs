@@ -7,8 +7,11 @@
 use crate::Real;
 use crate::boundary::WallModel;
 use crate::container::CubeBox;
+use crate::params::{GravityMode, Params};
+use crate::report::{BlowUp, Frame, StageTimings, StepReport};
+pub use crate::setup::BuildError;
 use crate::setup::Setup;
-use crate::simulation::{BlowUp, Frame, GravityMode, Params, Simulation, StageTimings, StepReport};
+use crate::simulation::Simulation;
 use crate::solver::PressureSolver;
 use crate::surface::SurfaceTensionMethod;
 use glam::{Quat, Vec3A, Vec4};
@@ -50,33 +53,6 @@ impl Threads {
             Self::Count(n)
         }
     }
-}
-
-/// Why a backend could not be built.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-#[non_exhaustive]
-pub enum BuildError {
-    /// The setup asks for something the backend does not implement.
-    #[error("the {backend} backend does not support {what} (it supports {supported})")]
-    Unsupported {
-        /// Backend name.
-        backend: &'static str,
-        /// What was asked for, e.g. `pressure solver "dfsph"`.
-        what: String,
-        /// What it supports instead.
-        supported: String,
-    },
-    /// The setup is inconsistent (e.g. a different number of positions and velocities).
-    #[error("invalid setup: {0}")]
-    InvalidSetup(String),
-    /// The worker threads could not be started.
-    #[error("could not start {threads} worker threads: {message}")]
-    Threads {
-        /// Threads asked for.
-        threads: usize,
-        /// The system's message.
-        message: String,
-    },
 }
 
 /// What a backend implements.
@@ -237,9 +213,10 @@ pub trait Backend: Send + std::fmt::Debug {
     fn surface_flags(&self) -> Vec<u8>;
 }
 
-/// Builds a backend of `kind` from `setup`.
+/// Builds a backend of `kind` from `setup`, which it consumes (the particle arrays move
+/// into the engine rather than being copied; clone the setup to build two backends).
 pub fn build(
-    setup: &Setup,
+    setup: Setup,
     kind: BackendKind,
     threads: Threads,
 ) -> Result<Box<dyn Backend>, BuildError> {
@@ -270,7 +247,7 @@ impl CpuBackend {
 
     /// Builds the engine from `setup` with `threads` worker threads (its own pool; the
     /// results do not depend on the count).
-    pub fn new(setup: &Setup, threads: Threads) -> Result<Self, BuildError> {
+    pub fn new(setup: Setup, threads: Threads) -> Result<Self, BuildError> {
         let count = match threads {
             Threads::PerCore => std::thread::available_parallelism().map_or(1, |n| n.get()),
             Threads::Count(n) => n.max(1),
@@ -441,8 +418,8 @@ mod tests {
     /// and the engine's sums do not depend on the count.
     #[test]
     fn the_thread_count_is_explicit_and_does_not_change_results() {
-        let mut one = build(&setup(), BackendKind::Cpu, Threads::Count(1)).unwrap();
-        let mut two = build(&setup(), BackendKind::Cpu, Threads::Count(2)).unwrap();
+        let mut one = build(setup(), BackendKind::Cpu, Threads::Count(1)).unwrap();
+        let mut two = build(setup(), BackendKind::Cpu, Threads::Count(2)).unwrap();
         for _ in 0..50 {
             one.step().unwrap();
             two.step().unwrap();
@@ -506,7 +483,7 @@ mod tests {
     /// Controls reach the engine: gravity off stops the fall; a box pose is normalised.
     #[test]
     fn controls_reach_the_engine() {
-        let mut b = build(&setup(), BackendKind::Cpu, Threads::Count(1)).unwrap();
+        let mut b = build(setup(), BackendKind::Cpu, Threads::Count(1)).unwrap();
         b.apply(Control::Gravity(GravityMode::Off)).unwrap();
         assert_eq!(b.gravity(), Vec3A::ZERO);
         b.apply(Control::BoxPose {
@@ -525,7 +502,7 @@ mod tests {
     /// NaN; a zero or non-finite one leaves the orientation as it was.
     #[test]
     fn box_poses_are_normalised_robustly() {
-        let mut b = build(&setup(), BackendKind::Cpu, Threads::Count(1)).unwrap();
+        let mut b = build(setup(), BackendKind::Cpu, Threads::Count(1)).unwrap();
         let pose = |orientation| Control::BoxPose {
             orientation,
             angular_velocity: Vec3A::ZERO,
@@ -548,7 +525,7 @@ mod tests {
     fn surface_flags_are_one_per_particle_in_id_order() {
         let mut s = setup();
         s.params.surface_tension = 0.5;
-        let mut b = CpuBackend::new(&s, Threads::Count(1)).unwrap();
+        let mut b = CpuBackend::new(s.clone(), Threads::Count(1)).unwrap();
         for _ in 0..5 {
             b.step().unwrap();
         }
@@ -568,7 +545,7 @@ mod tests {
     fn mismatched_positions_and_velocities_are_an_error() {
         let mut s = setup();
         s.velocities.pop();
-        let e = build(&s, BackendKind::Cpu, Threads::Count(1)).unwrap_err();
+        let e = build(s, BackendKind::Cpu, Threads::Count(1)).unwrap_err();
         assert!(matches!(e, BuildError::InvalidSetup(_)), "{e}");
     }
 }

@@ -9,7 +9,7 @@
 //!     "inline.toml",
 //! ).unwrap();
 //! let setup = scene.resolve().unwrap();
-//! let mut sim = droplet::backend::build(&setup, droplet::BackendKind::Cpu, droplet::Threads::PerCore)
+//! let mut sim = droplet::backend::build(setup, droplet::BackendKind::Cpu, droplet::Threads::PerCore)
 //!     .unwrap();
 //! let report = sim.step().unwrap();
 //! // The sampled lattice starts at rest density: its worst compression is small.
@@ -27,6 +27,8 @@ pub mod grid;
 pub mod io;
 pub mod kernel;
 pub mod neighbours;
+pub mod params;
+pub mod report;
 pub mod scene;
 pub mod setup;
 pub mod simulation;

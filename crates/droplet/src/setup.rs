@@ -5,7 +5,7 @@
 use crate::boundary::shapes::Solid;
 use crate::boundary::{Sampling, WallModel};
 use crate::container::CubeBox;
-use crate::simulation::{GravityMode, Params};
+use crate::params::{GravityMode, Params};
 use glam::Vec3A;
 
 /// One simulation, resolved: parameters (material, numerics, the methods and their
@@ -85,4 +85,31 @@ impl BoundarySetup {
             sampling,
         }
     }
+}
+
+/// Why a backend could not be built.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum BuildError {
+    /// The setup asks for something the backend does not implement.
+    #[error("the {backend} backend does not support {what} (it supports {supported})")]
+    Unsupported {
+        /// Backend name.
+        backend: &'static str,
+        /// What was asked for, e.g. `pressure solver "dfsph"`.
+        what: String,
+        /// What it supports instead.
+        supported: String,
+    },
+    /// The setup is inconsistent (e.g. a different number of positions and velocities).
+    #[error("invalid setup: {0}")]
+    InvalidSetup(String),
+    /// The worker threads could not be started.
+    #[error("could not start {threads} worker threads: {message}")]
+    Threads {
+        /// Threads asked for.
+        threads: usize,
+        /// The system's message.
+        message: String,
+    },
 }

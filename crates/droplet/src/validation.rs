@@ -236,11 +236,11 @@ fn build(text: &str, threads: Threads) -> Box<dyn Backend> {
         .expect("validation scenes are valid")
         .resolve()
         .expect("resolves");
-    build_setup(&setup, threads)
+    build_setup(setup, threads)
 }
 
 /// The CPU backend.
-fn build_setup(setup: &Setup, threads: Threads) -> Box<dyn Backend> {
+fn build_setup(setup: Setup, threads: Threads) -> Box<dyn Backend> {
     backend::build(setup, BackendKind::Cpu, threads).expect("builds")
 }
 
@@ -625,7 +625,7 @@ pub fn oscillating_drop(
     }
     // The free drop without boundary particles, whatever the walls.
     let mut sim = build_setup(
-        &Setup::new(
+        Setup::new(
             scene.params(),
             scene.container(),
             scene.gravity_mode(),

@@ -76,7 +76,7 @@ mod tests {
         )
         .unwrap();
         let mut b = backend::build(
-            &scene.resolve().unwrap(),
+            scene.resolve().unwrap(),
             BackendKind::Cpu,
             Threads::Count(1),
         )

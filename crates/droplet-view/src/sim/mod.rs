@@ -99,9 +99,10 @@ fn build(
     scene: &Scene,
     threads: Threads,
 ) -> Result<(Box<dyn Backend>, Option<BoundarySetup>), String> {
-    let mut setup = scene.resolve().map_err(|e| e.to_string())?;
-    let backend = backend::build(&setup, BackendKind::Cpu, threads).map_err(|e| e.to_string())?;
-    Ok((backend, setup.boundary.take()))
+    let setup = scene.resolve().map_err(|e| e.to_string())?;
+    let boundary = setup.boundary.clone();
+    let backend = backend::build(setup, BackendKind::Cpu, threads).map_err(|e| e.to_string())?;
+    Ok((backend, boundary))
 }
 
 impl Runner {

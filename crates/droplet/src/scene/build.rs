@@ -203,8 +203,7 @@ impl Scene {
     /// Builds the CPU engine directly (front ends use [`Scene::resolve`] and
     /// [`crate::backend::build`]).
     pub fn build(&self) -> Result<Simulation, SceneError> {
-        Simulation::from_setup(&self.resolve()?)
-            .map_err(|e| self.error("simulation", e.to_string()))
+        Simulation::from_setup(self.resolve()?).map_err(|e| self.error("simulation", e.to_string()))
     }
 
     /// Number of steps between frames for `output.frames_per_second` (at least 1).

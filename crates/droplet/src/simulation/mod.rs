@@ -16,32 +16,28 @@
 //! bit-identical whatever the number of threads.
 
 use crate::Real;
-use crate::backend::BuildError;
 use crate::boundary::{BoundaryParticles, WallModel};
 use crate::container::CubeBox;
 use crate::grid::{Grid, gather};
-use crate::kernel::CubicSpline;
-use crate::setup::Setup;
-use crate::solver::SolveReport;
-use crate::solver::dfsph::{self, DfsphInput, DfsphScratch};
+use crate::setup::{BuildError, Setup};
 pub use crate::surface::surface_tension_force;
 use crate::surface::{ChosenSurfaceMethod, SurfaceInput, SurfaceModel, SurfaceSettings};
 use glam::Vec3A;
-use rayon::prelude::*;
 use std::time::Instant;
 
+use crate::neighbours::ChunkNeighbours;
 pub use crate::neighbours::NeighbourLists;
-use crate::neighbours::{CHUNK, ChunkNeighbours};
 
 mod density;
 mod forces;
-mod params;
-mod report;
 mod step;
+mod substep;
 
+use substep::ChosenSolver;
+
+pub use crate::params::{GravityMode, Params, ViscosityKernel, default_surface_threshold};
+pub use crate::report::{BlowUp, Frame, StageTimings, StepReport};
 pub use forces::equation_of_state;
-pub use params::{GravityMode, Params, ViscosityKernel, default_surface_threshold};
-pub use report::{BlowUp, Frame, StageTimings, StepReport};
 
 /// Per-particle state in slot order, plus reorder scratch. See the module docs.
 #[derive(Clone, Debug, Default)]
@@ -83,7 +79,9 @@ pub struct Simulation {
     time: f64,
     timings: StageTimings,
     last_report: StepReport,
-    dfsph: DfsphScratch,
+    /// The pressure solver's sub-step, chosen from `params.pressure_solver` (chosen again
+    /// at the start of a step after the parameter changed).
+    solver: ChosenSolver,
     /// The surface-tension method, chosen from `params.surface_tension_method` (chosen
     /// again at the start of a step after the parameter changed).
     surface: ChosenSurfaceMethod,
@@ -94,19 +92,19 @@ pub struct Simulation {
 
 impl Simulation {
     /// The CPU engine for `setup` (front ends build it through [`crate::backend`]).
-    pub fn from_setup(setup: &Setup) -> Result<Self, BuildError> {
+    pub fn from_setup(setup: Setup) -> Result<Self, BuildError> {
         let mut sim = Self::new(
             setup.params,
             setup.container,
             setup.gravity,
-            setup.positions.clone(),
-            setup.velocities.clone(),
+            setup.positions,
+            setup.velocities,
         )?;
-        if let Some(b) = &setup.boundary {
+        if let Some(b) = setup.boundary {
             sim.set_boundary(Some(BoundaryParticles::new(
                 &setup.container,
                 b.walls,
-                b.solids.clone(),
+                b.solids,
                 b.sampling,
             )));
         }
@@ -151,7 +149,7 @@ impl Simulation {
             time: 0.0,
             timings: StageTimings::default(),
             last_report: StepReport::default(),
-            dfsph: DfsphScratch::default(),
+            solver: ChosenSolver::new(params.pressure_solver),
             surface: ChosenSurfaceMethod::new(params.surface_tension_method),
             boundary: None,
             max_acceleration: 0.0,
@@ -361,7 +359,7 @@ impl Simulation {
                 + p.v.capacity()
                 + p.acceleration.capacity())
             + self.grid.heap_bytes()
-            + self.dfsph.heap_bytes()
+            + self.solver.step.heap_bytes()
             + match &self.surface.model {
                 SurfaceModel::Stage(stage) => stage.heap_bytes(),
                 SurfaceModel::Fused => 0,
@@ -401,98 +399,25 @@ impl Simulation {
         frame
     }
 
-    /// Advances the simulation by one time step — the algorithm box of Müller 2003:
-    ///
-    /// 1. neighbourhood: bin into the grid, counting sort, reorder;
-    /// 2. density by summation and pressure from the equation of state;
-    /// 3. forces: pressure, viscosity, colour-field surface tension, gravity;
-    /// 4. symplectic Euler (v, then x), box walls, health checks.
+    /// Advances the simulation by one time step. The neighbourhood (bin into the grid,
+    /// counting sort, reorder) is shared; the pressure solver's sub-step does the rest
+    /// (`simulation/substep/`). For the seed's method that is the algorithm box of
+    /// Müller 2003: density by summation and pressure from the equation of state; forces
+    /// (pressure, viscosity, surface tension, gravity); symplectic Euler (v, then x), box
+    /// walls, health checks.
     pub fn step(&mut self) -> Result<StepReport, BlowUp> {
-        let divergence_free = self.params.pressure_solver.model().divergence_free;
+        if self.solver.solver != self.params.pressure_solver {
+            self.solver = ChosenSolver::new(self.params.pressure_solver);
+        }
         let t0 = Instant::now();
         self.sort_particles();
-        let t1 = Instant::now();
-        self.compute_densities();
-        let divergence_solve = divergence_free.then(|| self.solve_divergence());
-        self.adapt_time_step();
-        let t2 = Instant::now();
-        self.compute_surface_forces();
-        let t2s = Instant::now();
-        self.compute_accelerations();
-        let density_solve = divergence_free.then(|| self.solve_density());
-        let t3 = Instant::now();
-        let result = self.integrate(density_solve, divergence_solve);
-        let t4 = Instant::now();
-        self.timings.grid_and_sort += (t1 - t0).as_secs_f64();
-        self.timings.density += (t2 - t1).as_secs_f64();
-        self.timings.surface_tension += (t2s - t2).as_secs_f64();
-        self.timings.forces += (t3 - t2s).as_secs_f64();
-        self.timings.integration += (t4 - t3).as_secs_f64();
+        self.timings.grid_and_sort += t0.elapsed().as_secs_f64();
+        // The sub-step borrows the simulation, so it is moved out while it runs (a
+        // state-equation step, which holds nothing and allocates nothing, stands in).
+        let mut solver = std::mem::replace(&mut self.solver.step, substep::placeholder());
+        let result = solver.advance(self);
+        self.solver.step = solver;
         result
-    }
-
-    fn dfsph_input(&self) -> DfsphInput<'_> {
-        DfsphInput {
-            x: &self.particles.x,
-            density: &self.particles.density,
-            neighbours: NeighbourLists::new(&self.particles.neighbours),
-            mass: self.params.particle_mass,
-            rest_density: self.params.rest_density,
-            kernel: CubicSpline::new(self.params.support_radius),
-            walls: self.container.frame(),
-            wall_half_spaces: self.wall_half_spaces(),
-            boundary: self.boundary.as_deref(),
-        }
-    }
-
-    /// DFSPH: the factors $\alpha_i$ and the divergence solve on the current velocities.
-    fn solve_divergence(&mut self) -> SolveReport {
-        let mut scratch = std::mem::take(&mut self.dfsph);
-        let mut v = std::mem::take(&mut self.particles.v);
-        let input = self.dfsph_input();
-        dfsph::compute_alpha(&input, &mut scratch);
-        let dt = self.params.time_step;
-        let report =
-            dfsph::divergence_solve(&input, &self.params.iterative, dt, &mut v, &mut scratch);
-        self.particles.v = v;
-        self.dfsph = scratch;
-        report
-    }
-
-    /// DFSPH: constant-density solve on $v^* = v + \Delta t\,a_{non-pressure}$; adds the
-    /// resulting pressure acceleration to `acceleration` and sets $p_i = \rho_i \sum\kappa_i$.
-    fn solve_density(&mut self) -> SolveReport {
-        let dt = self.params.time_step;
-        let mut scratch = std::mem::take(&mut self.dfsph);
-        {
-            let p = &self.particles;
-            scratch.v_star.clear();
-            scratch
-                .v_star
-                .extend(p.v.iter().zip(&p.acceleration).map(|(v, a)| *v + dt * *a));
-        }
-        let report = dfsph::density_solve(
-            &self.dfsph_input(),
-            &self.params.iterative,
-            dt,
-            &mut scratch,
-        );
-        let p = &mut self.particles;
-        (&mut p.acceleration, &mut p.pressure, &p.v, &p.density)
-            .into_par_iter()
-            .zip(
-                scratch
-                    .v_star
-                    .par_iter()
-                    .zip(scratch.pressure_rho2.par_iter()),
-            )
-            .with_min_len(CHUNK)
-            .for_each(|((a, pressure, v, rho), (v_star, q))| {
-                *a = (*v_star - *v) / dt;
-                *pressure = rho * rho * q;
-            });
-        self.dfsph = scratch;
-        report
     }
 
     /// Stage 1 of [`Simulation::step`] (public for benchmarks): build the grid and gather
@@ -510,7 +435,7 @@ impl Simulation {
         gather(&mut p.v, &mut p.acceleration, perm);
         gather(&mut p.ids, &mut p.scratch_u32, perm);
         // The volumes are recomputed by the density pass; here they are scratch memory.
-        self.dfsph.reorder(perm, &mut p.volume);
+        self.solver.step.reorder(perm, &mut p.volume);
     }
 
     /// Stage 2b of [`Simulation::step`] (public for benchmarks): a surface-tension method

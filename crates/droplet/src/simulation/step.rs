@@ -12,15 +12,14 @@ impl Simulation {
     /// The adaptive time step, if enabled: the CFL bound ([`Params::cfl_time_step`]), the
     /// force bound $0.25\sqrt{h / a_{max}}$ (Monaghan 1992) with the current speeds and
     /// the last step's accelerations, and the viscous bound
-    /// ([`Params::viscous_time_step`]), clamped to the configured range. DFSPH bounds the
-    /// speed the step will reach, $|v + \Delta t\,a|$ with the last step's $a$ and
+    /// ([`Params::viscous_time_step`]), clamped to the configured range. With
+    /// `speed_within_step` (DFSPH's sub-step) it bounds the speed the step will reach, $|v + \Delta t\,a|$ with the last step's $a$ and
     /// $\Delta t$ (as BK17's implementation in SPlisHSPlasH does): a falling or impacting
     /// particle's speed grows within the step.
-    pub(super) fn adapt_time_step(&mut self) {
+    pub(super) fn adapt_time_step(&mut self, speed_within_step: bool) {
         if let Some(a) = self.params.adaptive_time_step {
             let p = &self.particles;
-            // BK17's rule, with DFSPH's speed-only CFL bound.
-            let dt = if self.params.pressure_solver.model().divergence_free {
+            let dt = if speed_within_step {
                 self.params.time_step
             } else {
                 0.0

@@ -26,7 +26,7 @@ pub enum GravityMode {
     /// No gravity (the blob-to-sphere test).
     Off,
     /// `gravity = -magnitude * camera_up`, where the caller sets the camera's up vector
-    /// with [`Simulation::set_camera_up`] before each frame (the seed's `scene_up_vector`).
+    /// with [`crate::Simulation::set_camera_up`] before each frame (the seed's `scene_up_vector`).
     FollowCamera {
         /// |g| (m/s^2).
         magnitude: Real,

@@ -10,19 +10,27 @@ pub struct StageTimings {
     pub grid_and_sort: f64,
     /// Density summation and equation of state.
     pub density: f64,
-    /// Pressure, viscosity, surface tension and gravity.
+    /// Pressure, viscosity, surface tension and gravity (for DFSPH without pressure).
     pub forces: f64,
+    /// DFSPH's factors, divergence solve and constant-density solve (zero for the
+    /// equation-of-state solvers, whose pressure is in `density` and `forces`).
+    pub pressure_solve: f64,
     /// A separate surface tension stage (zero for the colour field, which is fused
     /// into `forces`).
     pub surface_tension: f64,
-    /// Symplectic Euler, box collisions and health checks.
+    /// The adaptive time step, symplectic Euler, box collisions and health checks.
     pub integration: f64,
 }
 
 impl StageTimings {
     /// Sum of all stages (s).
     pub fn total(&self) -> f64 {
-        self.grid_and_sort + self.density + self.forces + self.surface_tension + self.integration
+        self.grid_and_sort
+            + self.density
+            + self.forces
+            + self.pressure_solve
+            + self.surface_tension
+            + self.integration
     }
 }
 

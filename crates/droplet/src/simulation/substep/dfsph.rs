@@ -1,0 +1,105 @@
+//! DFSPH's sub-step (Bender & Koschier 2017, Algorithm 1 in the order of SPlisHSPlasH's
+//! implementation): densities and the factors $\alpha_i$, the divergence solve on the
+//! current velocities, the time step, the non-pressure forces, the constant-density solve
+//! on $v^* = v + \Delta t\,a_{non-pressure}$, symplectic Euler. The solves themselves are
+//! in [`crate::solver::dfsph`]; this file feeds them the engine's arrays.
+
+use super::{Stage, SubStep};
+use crate::Real;
+use crate::kernel::CubicSpline;
+use crate::neighbours::{CHUNK, NeighbourLists};
+use crate::simulation::{BlowUp, Simulation, StepReport};
+use crate::solver::SolveReport;
+use crate::solver::dfsph::{self, DfsphInput, DfsphScratch};
+use rayon::prelude::*;
+
+/// See the module docs. Keeps the solves' warm-start pressures between steps.
+#[derive(Clone, Debug, Default)]
+pub(in crate::simulation) struct Dfsph {
+    scratch: DfsphScratch,
+}
+
+impl SubStep for Dfsph {
+    fn advance(&mut self, sim: &mut Simulation) -> Result<StepReport, BlowUp> {
+        sim.timed(Stage::Density, Simulation::compute_densities);
+        let divergence = sim.timed(Stage::PressureSolve, |s| {
+            solve_divergence(s, &mut self.scratch)
+        });
+        // BK17 bound the speed the step reaches, |v + dt a|.
+        sim.timed(Stage::Integration, |s| s.adapt_time_step(true));
+        sim.timed(Stage::SurfaceTension, Simulation::compute_surface_forces);
+        sim.timed(Stage::Forces, Simulation::compute_accelerations);
+        let density = sim.timed(Stage::PressureSolve, |s| {
+            solve_density(s, &mut self.scratch)
+        });
+        sim.timed(Stage::Integration, |s| {
+            s.integrate(Some(density), Some(divergence))
+        })
+    }
+
+    fn reorder(&mut self, perm: &[u32], scratch: &mut Vec<Real>) {
+        self.scratch.reorder(perm, scratch);
+    }
+
+    fn heap_bytes(&self) -> usize {
+        self.scratch.heap_bytes()
+    }
+
+    fn clone_box(&self) -> Box<dyn SubStep> {
+        Box::new(self.clone())
+    }
+}
+
+fn input(sim: &Simulation) -> DfsphInput<'_> {
+    DfsphInput {
+        x: &sim.particles.x,
+        density: &sim.particles.density,
+        neighbours: NeighbourLists::new(&sim.particles.neighbours),
+        mass: sim.params.particle_mass,
+        rest_density: sim.params.rest_density,
+        kernel: CubicSpline::new(sim.params.support_radius),
+        walls: sim.container.frame(),
+        wall_half_spaces: sim.wall_half_spaces(),
+        boundary: sim.boundary.as_deref(),
+    }
+}
+
+/// The factors $\alpha_i$ and the divergence solve on the current velocities.
+fn solve_divergence(sim: &mut Simulation, scratch: &mut DfsphScratch) -> SolveReport {
+    let mut v = std::mem::take(&mut sim.particles.v);
+    let input = input(sim);
+    dfsph::compute_alpha(&input, scratch);
+    let dt = sim.params.time_step;
+    let report = dfsph::divergence_solve(&input, &sim.params.iterative, dt, &mut v, scratch);
+    sim.particles.v = v;
+    report
+}
+
+/// The constant-density solve on $v^* = v + \Delta t\,a_{non-pressure}$; replaces
+/// `acceleration` by the total one and sets $p_i = \rho_i^2 q_i$.
+fn solve_density(sim: &mut Simulation, scratch: &mut DfsphScratch) -> SolveReport {
+    let dt = sim.params.time_step;
+    {
+        let p = &sim.particles;
+        scratch.v_star.clear();
+        scratch
+            .v_star
+            .extend(p.v.iter().zip(&p.acceleration).map(|(v, a)| *v + dt * *a));
+    }
+    let report = dfsph::density_solve(&input(sim), &sim.params.iterative, dt, scratch);
+    let p = &mut sim.particles;
+    (&mut p.acceleration, &mut p.pressure, &p.v, &p.density)
+        .into_par_iter()
+        .zip(
+            scratch
+                .v_star
+                .par_iter()
+                .zip(scratch.pressure_rho2.par_iter()),
+        )
+        .with_min_len(CHUNK)
+        .for_each(|((a, pressure, v, rho), (v_star, q))| {
+            *a = (*v_star - *v) / dt;
+            *pressure = rho * rho * q;
+        });
+    report
+}
