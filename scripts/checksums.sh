@@ -23,7 +23,7 @@ run() { # name scene steps [extra toml] [sed expression]
 }
 run seed default 300
 run wcsph dam_break 300 '[solver]\npressure = "wcsph"'
-run dfsph pour_onto_obstacles 300 '[solver]\npressure = "dfsph"'
+run dfsph pour_onto_obstacles 300
 run akinci zero_gravity_blob 200
 run color_field zero_gravity_blob 200 '' 's/"akinci2013"/"color_field"/'
 run zorilla zero_gravity_blob 100 '' 's/"akinci2013"/"zorilla2020_conserving"/'

@@ -37,6 +37,7 @@ pub mod surface;
 #[cfg(test)]
 mod test_support;
 pub mod validation;
+pub mod viscosity;
 
 /// The floating-point type of the simulation state.
 pub type Real = f32;

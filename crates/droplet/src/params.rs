@@ -2,7 +2,7 @@
 //! they imply.
 
 use crate::Real;
-use crate::kernel::{DensityKernel, Poly6, Viscosity};
+use crate::kernel::{CubicSpline, DensityKernel, Poly6, Viscosity};
 use crate::solver::{AdaptiveTimeStep, IterativeParams, PressureSolver};
 use crate::surface::SurfaceTensionMethod;
 use crate::surface::zorilla2020::Zorilla2020Params;
@@ -16,6 +16,10 @@ pub enum ViscosityKernel {
     Muller2003,
     /// The seed's choice: the poly6 Laplacian (can be negative near the centre).
     Poly6,
+    /// The SPH Laplacian of the velocity with the cubic spline's gradient (Ihmsen et al.
+    /// 2014; SPlisHSPlasH's "standard" viscosity), a pass of its own
+    /// ([`crate::viscosity`]); at rest density it is SPlisHSPlasH's with $\nu = \mu/\rho_0$.
+    Ihmsen2014,
 }
 
 /// How gravity is set each step.
@@ -155,7 +159,8 @@ impl Params {
             return Real::INFINITY;
         }
         let h = self.support_radius;
-        let (poly6, visc) = (Poly6::new(h), Viscosity::new(h));
+        let (poly6, visc, spline) = (Poly6::new(h), Viscosity::new(h), CubicSpline::new(h));
+        let eps = 0.01 * h * h;
         let n = 256;
         let dr = h / n as Real;
         let d: Real = (0..n)
@@ -164,6 +169,12 @@ impl Params {
                 let lap = match self.viscosity_kernel {
                     ViscosityKernel::Muller2003 => visc.laplacian(r),
                     ViscosityKernel::Poly6 => poly6.laplacian_r2(r * r),
+                    // 2 (d + 2) |W'(r)| r / (r^2 + 0.01 h^2): the pair weight of the
+                    // velocity difference along the pair's axis.
+                    ViscosityKernel::Ihmsen2014 => {
+                        let grad = spline.gradient(Vec3A::new(r, 0.0, 0.0), r).x;
+                        10.0 * grad.abs() * r / (r * r + eps)
+                    }
                 };
                 lap.abs() * 4.0 * std::f32::consts::PI * r * r * dr
             })
@@ -230,6 +241,38 @@ mod tests {
             ..p
         };
         assert!(inviscid.viscous_time_step().is_infinite());
+    }
+
+    #[test]
+    fn the_viscous_bound_of_the_pair_axis_model_is_its_lattice_gershgorin_bound() {
+        let (s, h) = (0.01f32, 0.02f32);
+        let p = Params {
+            support_radius: h,
+            viscosity: 10.0,
+            viscosity_kernel: ViscosityKernel::Ihmsen2014,
+            ..Params::default()
+        };
+        let spline = CubicSpline::new(h);
+        let mut sum = 0.0;
+        for (a, b, c) in
+            (-3..=3).flat_map(|a| (-3..=3).flat_map(move |b| (-3..=3).map(move |c| (a, b, c))))
+        {
+            let x = Vec3A::new(a as f32, b as f32, c as f32) * s;
+            let r = x.length();
+            if r > 0.0 && r < h {
+                sum +=
+                    s * s * s * 10.0 * spline.gradient(x, r).length() * r / (r * r + 0.01 * h * h);
+            }
+        }
+        // The continuum integral includes the near field that the lattice has no points in
+        // (the weight |W'| / r is largest at r -> 0): it is the more cautious bound, by
+        // about a quarter at h = 2 s.
+        let lattice = 1.0 / (0.01 * sum);
+        let bound = p.viscous_time_step();
+        assert!(
+            bound <= lattice && bound > 0.7 * lattice,
+            "{bound} vs {lattice}"
+        );
     }
 
     #[test]

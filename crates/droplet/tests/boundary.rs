@@ -129,7 +129,8 @@ fn water_poured_onto_obstacles_never_enters_them_dfsph() {
 #[test]
 fn the_shipped_scene_with_a_mesh_ramp_holds() {
     // scenes/pour_onto_obstacles.toml: sphere, cylinder and an OBJ ramp; the mesh path
-    // resolves against the scene file's directory.
+    // resolves against the scene file's directory. Over the scene's whole duration no
+    // particle enters an obstacle or crosses the wall particles: neither safety net acts.
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../scenes/pour_onto_obstacles.toml");
     let scene = Scene::load(&path).unwrap();
@@ -139,7 +140,8 @@ fn the_shipped_scene_with_a_mesh_ramp_holds() {
     assert!(matches!(b.solids()[1], droplet::boundary::Solid::Mesh(_)));
     let (mut corrections, mut wall_clamps) = (0, 0);
     let mut on_ramp = 0;
-    while sim.time() < 1.0 {
+    let duration = scene.file.simulation.duration;
+    while sim.time() < duration {
         let report = sim.step().unwrap();
         corrections += report.boundary_corrections;
         wall_clamps += report.wall_clamps;
@@ -165,6 +167,7 @@ fn the_shipped_scene_with_a_mesh_ramp_holds() {
     );
     assert!(on_ramp > 50, "the water never reached the ramp");
     assert_eq!(corrections, 0);
+    assert_eq!(wall_clamps, 0);
 }
 
 #[test]

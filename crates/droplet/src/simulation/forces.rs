@@ -6,10 +6,11 @@ use crate::Real;
 use crate::block::{LANES, LanePair, NoTerm, PairTerm, gather_lanes, gather_scalars};
 use crate::boundary::BoundaryParticles;
 use crate::kernel::{Poly6, Spiky, Viscosity};
-use crate::neighbours::CHUNK;
+use crate::neighbours::{CHUNK, NeighbourLists};
 use crate::solver::PressureForce;
 use crate::surface::SurfaceModel;
 use crate::surface::color_field::ColorFieldTerm;
+use crate::viscosity::{self, ViscosityInput};
 use glam::Vec3A;
 use rayon::prelude::*;
 
@@ -28,6 +29,24 @@ impl Simulation {
             SurfaceModel::Fused => self.force_pass(&NoTerm, SurfaceSource::Fused),
             SurfaceModel::Stage(_) => self.force_pass(&NoTerm, SurfaceSource::Stage),
         }
+        if let ViscousPass::Separate = ViscousPass::of(self.params.viscosity_kernel) {
+            let p = &mut self.particles;
+            let input = ViscosityInput {
+                x: &p.x,
+                v: &p.v,
+                density: &p.density,
+                neighbours: NeighbourLists::new(&p.neighbours),
+                mass: self.params.particle_mass,
+                support_radius: self.params.support_radius,
+                viscosity: self.params.viscosity,
+                boundary_viscosity: self.params.boundary_viscosity,
+                rest_density: self.params.rest_density,
+                boundary: self.boundary.as_deref(),
+            };
+            if input.viscosity > 0.0 || input.boundary_viscosity > 0.0 {
+                viscosity::add_ihmsen2014(&input, &mut p.acceleration);
+            }
+        }
     }
 
     /// The force pass with the fused term `term`; `surface` says where the surface force
@@ -37,11 +56,18 @@ impl Simulation {
         let gravity = self.gravity();
         let p = &mut self.particles;
         p.acceleration.resize(n, Vec3A::ZERO);
+        let fused = ViscousPass::of(self.params.viscosity_kernel);
         let ctx = ForceContext {
             poly6: Poly6::new(self.params.support_radius),
             spiky: Spiky::new(self.params.support_radius),
             viscosity_kernel: Viscosity::new(self.params.support_radius),
-            params: self.params,
+            params: Params {
+                // A separate viscosity pass adds its own; the fused sums are then unused.
+                viscosity: fused.fused_share(self.params.viscosity),
+                boundary_viscosity: fused.fused_share(self.params.boundary_viscosity),
+                ..self.params
+            },
+            poly6_viscosity: matches!(fused, ViscousPass::FusedPoly6),
             gravity,
             tait: self.params.pressure_solver.model().force == PressureForce::TaitPoly6,
         };
@@ -94,6 +120,35 @@ impl Simulation {
     }
 }
 
+/// Where the viscosity is computed, chosen from [`ViscosityKernel`] in one match.
+#[derive(Clone, Copy, Debug)]
+enum ViscousPass {
+    /// In the force pass's lanes with Müller 2003's viscosity kernel Laplacian.
+    FusedMuller,
+    /// In the force pass's lanes with the poly6 Laplacian.
+    FusedPoly6,
+    /// A pass of its own after the force pass ([`crate::viscosity`]).
+    Separate,
+}
+
+impl ViscousPass {
+    fn of(kernel: ViscosityKernel) -> Self {
+        match kernel {
+            ViscosityKernel::Muller2003 => Self::FusedMuller,
+            ViscosityKernel::Poly6 => Self::FusedPoly6,
+            ViscosityKernel::Ihmsen2014 => Self::Separate,
+        }
+    }
+
+    /// The part of a viscosity `mu` the force pass applies.
+    fn fused_share(self, mu: Real) -> Real {
+        match self {
+            Self::FusedMuller | Self::FusedPoly6 => mu,
+            Self::Separate => 0.0,
+        }
+    }
+}
+
 /// Where the force pass takes the surface force from.
 #[derive(Clone, Copy, Debug)]
 enum SurfaceSource {
@@ -130,6 +185,8 @@ struct ForceContext {
     viscosity_kernel: Viscosity,
     params: Params,
     gravity: Vec3A,
+    /// The fused viscosity uses the poly6 Laplacian (else Müller 2003's kernel).
+    poly6_viscosity: bool,
     /// The solver's pressure force is Tait's (chosen once per pass, not per particle).
     tait: bool,
 }
@@ -177,7 +234,7 @@ impl ForceContext {
             density,
         };
         let tait = self.tait;
-        let poly6_viscosity = self.params.viscosity_kernel == ViscosityKernel::Poly6;
+        let poly6_viscosity = self.poly6_viscosity;
         let (sums, term_sums) = match (poly6_viscosity, tait) {
             (false, false) => self.lane_sums::<T, false, false>(&n, term),
             (true, false) => self.lane_sums::<T, true, false>(&n, term),
@@ -488,6 +545,7 @@ mod tests {
                     ..Params::default()
                 },
                 gravity: Vec3A::ZERO,
+                poly6_viscosity: false,
                 tait: false,
             };
             for variant in 0..8 {

@@ -240,6 +240,13 @@ impl Simulation {
         &self.particles.density
     }
 
+    /// Accelerations of the last force pass (m/s^2), slot order (tests only: between
+    /// steps the array is the reorder's scratch).
+    #[cfg(test)]
+    pub(crate) fn accelerations(&self) -> &[Vec3A] {
+        &self.particles.acceleration
+    }
+
     /// Pressures in slot order (Pa).
     pub fn pressures(&self) -> &[Real] {
         &self.particles.pressure
