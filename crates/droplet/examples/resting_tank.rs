@@ -2,7 +2,7 @@
 //! (spacing 0.02 m, h = 0.04 m), particle walls, a fixed time step, then the r.m.s. and
 //! max speed and the density error every 0.25 s (`EVERY=K`: every K steps).
 //! `cargo run --release -p droplet --example resting_tank -- SOLVER MU [DT] [DURATION]`
-//! (MU in Pa s; `VISCOSITY_KERNEL=ihmsen2014` for the second viscosity model);
+//! (MU in Pa s; `VISCOSITY_KERNEL=muller2003` or another model instead of the solver's default);
 //! `peers/resting_tank.sh` runs it next to SPlisHSPlasH. `WHERE=1` adds where
 //! the particles compressed by more than 5 % are (distance to the nearest wall, 1 cm
 //! bins) and how many particle pairs are closer than 0.2, 0.4, 0.6, 0.8 spacings (pairing).
@@ -14,8 +14,10 @@ fn main() {
     let viscosity: f64 = args.get(2).map_or(0.0, |s| s.parse().unwrap());
     let dt: f64 = args.get(3).map_or(1e-3, |s| s.parse().unwrap());
     let duration: f64 = args.get(4).map_or(2.0, |s| s.parse().unwrap());
-    let viscosity_kernel =
-        std::env::var("VISCOSITY_KERNEL").unwrap_or_else(|_| "muller2003".to_string());
+    // The scene's default model unless VISCOSITY_KERNEL names one.
+    let viscosity_kernel = std::env::var("VISCOSITY_KERNEL")
+        .map(|k| format!("viscosity_kernel = \"{k}\"\n"))
+        .unwrap_or_default();
     let text = format!(
         r#"version = 1
 name = "resting tank"
@@ -28,8 +30,7 @@ duration = {duration}
 rest_density = 1000.0
 stiffness = 1000.0
 viscosity = {viscosity}
-viscosity_kernel = "{viscosity_kernel}"
-[solver]
+{viscosity_kernel}[solver]
 pressure = "{solver}"
 adaptive_time_step = false
 sound_speed = 18.7

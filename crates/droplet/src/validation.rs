@@ -188,12 +188,11 @@ pub fn known_deviation(
              off at the quick resolution."
         }
         ("dam_break", "dfsph", "particles") => {
-            "DFSPH's front leads Martin & Moyce at T = 0.8-1.6 (by 11.3 % at T = 1.19 at the \
-             quick resolution, 11.9 % at the full one) and meets it within 3 % from T = 2. \
-             SPlisHSPlasH 2.19's DFSPH on the same quick case leads the same way, by up to \
-             8.9 % (peers/splishsplash/dam_break_front.py); the early points of the experiment \
-             are commonly read as delayed by the gate's opening. The first, agitated DFSPH was \
-             at 7.4 %: its noise slowed the front."
+            "DFSPH's front leads Martin & Moyce at T = 0.8-1.6 and meets it within 3 % from \
+             T = 2. With its default viscosity model, ihmsen2014, the quick case leads by 9.0 %, \
+             as SPlisHSPlasH 2.19's DFSPH does on it (8.9 %, peers/splishsplash/dam_break_front.py); \
+             with muller2003 it led by 11.3 % (quick) and 11.9 % (full). The early points of the \
+             experiment are commonly read as delayed by the gate's opening."
         }
         ("blob", "dfsph", _) if metric.starts_with("largest asphericity from 3 s") => {
             "With DFSPH the blob rounds more slowly than with the compressible solvers (0.026 at \

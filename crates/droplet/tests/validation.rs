@@ -75,17 +75,16 @@ fn wcsph_and_dfsph_dam_break_fronts_follow_martin_and_moyce() {
         "largest relative front error",
     );
     assert!(e <= 0.10, "Wcsph: front error {e}");
-    // DFSPH misses it (11.3 %, issue #13 item 5): its front leads the experiment at
-    // T = 0.8-1.6 and meets it from T = 2. SPlisHSPlasH 2.19's DFSPH on the same case leads
-    // the same way, by up to 8.9 % (peers/splishsplash/dam_break_front.py, with its walls
-    // placed so that the column starts at rest), so the bound here guards the measured
-    // state, 1.3 points above the target, not the target.
+    // DFSPH meets it with its default viscosity model, ihmsen2014 (9.0 %; with muller2003
+    // 11.3 %): its front leads the experiment at T = 0.8-1.6 and meets it from T = 2, as
+    // SPlisHSPlasH 2.19's DFSPH does on the same case (8.9 %,
+    // peers/splishsplash/dam_break_front.py). Issue #13's 5 % is not met.
     let e = metric(
         "dam_break",
         PressureSolver::Dfsph,
         "largest relative front error",
     );
-    assert!(e <= 0.12, "Dfsph: front error {e}");
+    assert!(e <= 0.10, "Dfsph: front error {e}");
 }
 
 #[test]

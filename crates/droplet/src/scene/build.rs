@@ -7,7 +7,7 @@ use crate::boundary::Solid;
 use crate::boundary::shapes::MeshSolid;
 use crate::container::CubeBox;
 use crate::setup::{BoundarySetup, Setup};
-use crate::simulation::{GravityMode, Params, Simulation};
+use crate::simulation::{GravityMode, Params, Simulation, ViscosityKernel};
 use glam::{Quat, Vec3A};
 use std::path::Path;
 
@@ -97,9 +97,15 @@ impl Scene {
         let h = self.support_radius();
         let spacing = f.simulation.particle_spacing;
         let rho_0 = f.material.rest_density;
-        let density_kernel = match f.solver.pressure {
-            crate::solver::PressureSolver::Dfsph => crate::kernel::DensityKernel::CubicSpline,
-            _ => crate::kernel::DensityKernel::Poly6,
+        let (density_kernel, viscosity_kernel) = match f.solver.pressure {
+            crate::solver::PressureSolver::Dfsph => (
+                crate::kernel::DensityKernel::CubicSpline,
+                ViscosityKernel::Ihmsen2014,
+            ),
+            crate::solver::PressureSolver::Muller2003 | crate::solver::PressureSolver::Wcsph => (
+                crate::kernel::DensityKernel::Poly6,
+                ViscosityKernel::Muller2003,
+            ),
         };
         let mass = f
             .simulation
@@ -113,7 +119,7 @@ impl Scene {
             rest_density: rho_0,
             stiffness: f.material.stiffness,
             viscosity: f.material.viscosity,
-            viscosity_kernel: f.material.viscosity_kernel,
+            viscosity_kernel: f.material.viscosity_kernel.unwrap_or(viscosity_kernel),
             surface_tension: f.material.surface_tension,
             surface_threshold: f
                 .material

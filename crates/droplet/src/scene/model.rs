@@ -49,8 +49,10 @@ pub struct MaterialSection {
     pub stiffness: Real,
     /// Dynamic viscosity (Pa s). Default 0.5.
     pub viscosity: Real,
-    /// `muller2003` (default) or `poly6`.
-    pub viscosity_kernel: ViscosityKernel,
+    /// The viscosity model: `muller2003`, `poly6` or `ihmsen2014`. Default: `ihmsen2014`
+    /// with DFSPH (SPlisHSPlasH's model, so that a viscosity means the same in both codes),
+    /// `muller2003` with the other solvers (the seed's paper).
+    pub viscosity_kernel: Option<ViscosityKernel>,
     /// Surface tension coefficient (N/m). Default 0.
     pub surface_tension: Real,
     /// Colour-field normal length above which surface tension acts (1/m).
@@ -72,7 +74,7 @@ impl Default for MaterialSection {
             rest_density: 1000.0,
             stiffness: 1000.0,
             viscosity: 0.5,
-            viscosity_kernel: ViscosityKernel::Muller2003,
+            viscosity_kernel: None,
             surface_tension: 0.0,
             surface_threshold: None,
             clamp_negative_pressure: true,
