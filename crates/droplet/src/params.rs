@@ -201,6 +201,15 @@ pub fn default_surface_threshold(support_radius: Real) -> Real {
 mod tests {
     use super::*;
 
+    /// The offsets of a cubic lattice of spacing `s` within `(0, h)` of a node.
+    fn lattice_offsets(s: Real, h: Real) -> impl Iterator<Item = Vec3A> {
+        let n = (h / s).ceil() as i32;
+        (-n..=n)
+            .flat_map(move |a| (-n..=n).flat_map(move |b| (-n..=n).map(move |c| (a, b, c))))
+            .map(move |(a, b, c)| Vec3A::new(a as Real, b as Real, c as Real) * s)
+            .filter(move |x| x.length() > 0.0 && x.length() < h)
+    }
+
     #[test]
     fn the_cfl_bound_uses_sound_speed_plus_flow_speed() {
         let p = Params {
@@ -222,15 +231,9 @@ mod tests {
             ..Params::default()
         };
         let visc = Viscosity::new(h);
-        let mut sum = 0.0;
-        for (a, b, c) in
-            (-3..=3).flat_map(|a| (-3..=3).flat_map(move |b| (-3..=3).map(move |c| (a, b, c))))
-        {
-            let r = Vec3A::new(a as f32, b as f32, c as f32).length() * s;
-            if r > 0.0 && r < h {
-                sum += s * s * s * visc.laplacian(r);
-            }
-        }
+        let sum: Real = lattice_offsets(s, h)
+            .map(|x| s * s * s * visc.laplacian(x.length()))
+            .sum();
         let lattice = 1.0 / (0.01 * sum);
         let bound = p.viscous_time_step();
         assert!((bound / lattice - 1.0).abs() < 0.2, "{bound} vs {lattice}");
@@ -253,17 +256,12 @@ mod tests {
             ..Params::default()
         };
         let spline = CubicSpline::new(h);
-        let mut sum = 0.0;
-        for (a, b, c) in
-            (-3..=3).flat_map(|a| (-3..=3).flat_map(move |b| (-3..=3).map(move |c| (a, b, c))))
-        {
-            let x = Vec3A::new(a as f32, b as f32, c as f32) * s;
-            let r = x.length();
-            if r > 0.0 && r < h {
-                sum +=
-                    s * s * s * 10.0 * spline.gradient(x, r).length() * r / (r * r + 0.01 * h * h);
-            }
-        }
+        let sum: Real = lattice_offsets(s, h)
+            .map(|x| {
+                let r = x.length();
+                s * s * s * 10.0 * spline.gradient(x, r).length() * r / (r * r + 0.01 * h * h)
+            })
+            .sum();
         // The continuum integral includes the near field that the lattice has no points in
         // (the weight |W'| / r is largest at r -> 0): it is the more cautious bound, by
         // about a quarter at h = 2 s.
