@@ -195,10 +195,11 @@ pub fn known_deviation(
              experiment are commonly read as delayed by the gate's opening."
         }
         ("blob", "dfsph", _) if metric.starts_with("largest asphericity from 3 s") => {
-            "With DFSPH the blob rounds more slowly than with the compressible solvers (0.026 at \
-             3 s on the shipped scene, below 0.02 from 5.5 s; docs/surface-tension.md): an \
+            "With DFSPH the blob rounds more slowly than with the compressible solvers: an \
              incompressible viscous drop relaxes at its viscous time, not faster through \
-             compression. Not a drift: the centre of mass stays within 1e-7 m."
+             compression (with muller2003 viscosity 0.026 at 3 s on the shipped scene; with \
+             DFSPH's default ihmsen2014 0.020, within the target; docs/surface-tension.md). \
+             Not a drift: the centre of mass stays within 1e-7 m."
         }
         ("oscillating_drop", "muller2003", _) => {
             "With Akinci et al. 2013 (the default since issue #14) the quick drop's deformation \
