@@ -194,6 +194,24 @@ impl CubicSpline {
         x * (self.norm * self.inv_h * d / r)
     }
 
+    /// $W'(r)/r$ for four squared distances at once, so that $\nabla W(x) = x\,W'(r)/r$ as
+    /// in [`CubicSpline::gradient`]: zero at $r = 0$ and for $r \ge h$.
+    #[inline(always)]
+    pub fn gradient_factor_lanes(&self, r2: wide::f32x4) -> wide::f32x4 {
+        use wide::f32x4;
+        let r = r2.sqrt();
+        let q = r * f32x4::splat(self.inv_h);
+        let one = f32x4::splat(1.0);
+        let inner = (f32x4::splat(18.0) * q - f32x4::splat(12.0)) * q;
+        let outer = one - q;
+        let d = q
+            .simd_le(f32x4::splat(0.5))
+            .select(inner, f32x4::splat(-6.0) * outer * outer);
+        let live = q.simd_lt(one) & r.simd_gt(f32x4::ZERO);
+        let f = f32x4::splat(self.norm * self.inv_h) * d / r.fast_max(f32x4::splat(1e-30));
+        f & live
+    }
+
     /// Integral of $W$ over a plane at distance `d` (1/m), as [`Poly6::plane_integral`]:
     /// $A(d) = 2\pi k h^2 \int_{d/h}^1 f(q)\,q\,dq$; also $|\int_{z > d} \nabla W\,dV|$.
     pub fn plane_integral(&self, d: Real) -> Real {
@@ -360,6 +378,27 @@ pub fn lattice_mass_for(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_cubic_gradient_lanes_match_the_scalar_gradient() {
+        // Distances across both pieces of the spline, its joint, the support's edge, beyond
+        // it and zero (the particle itself).
+        let k = CubicSpline::new(0.04);
+        let r: Vec<Real> = (0..=48).map(|i| i as Real * 0.001).collect();
+        for chunk in r.chunks(4).filter(|c| c.len() == 4) {
+            let r2: [Real; 4] = std::array::from_fn(|l| chunk[l] * chunk[l]);
+            let lanes = k.gradient_factor_lanes(wide::f32x4::from(r2)).to_array();
+            for (l, &r) in chunk.iter().enumerate() {
+                let x = Vec3A::new(r, 0.0, 0.0);
+                let scalar = k.gradient(x, r).x;
+                let lane = lanes[l] * r;
+                assert!(
+                    (lane - scalar).abs() <= 1e-5 * scalar.abs().max(1.0),
+                    "r = {r}: lanes {lane}, scalar {scalar}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn lattice_mass_gives_rest_density_inside_a_lattice() {

@@ -19,18 +19,25 @@
 //! Boundary particles (Akinci et al. 2012) add the same term with $\Psi_k = \rho_0 V_k$ in
 //! place of $m_j$, the boundary viscosity $\mu_b$ and the wall's velocity (no slip towards
 //! the wall for $\mu_b > 0$).
+//!
+//! The engine sums it in the force pass's SIMD lanes (`simulation/forces.rs`, where each
+//! pair's distance is already at hand). [`add_ihmsen2014`] here is the same formula,
+//! scalar and pair by pair: the tests' reference for the lanes.
 
 use crate::Real;
-use crate::boundary::BoundaryParticles;
-use crate::kernel::CubicSpline;
-use crate::neighbours::{CHUNK, NeighbourLists};
+#[cfg(test)]
+use crate::{boundary::BoundaryParticles, kernel::CubicSpline, neighbours::NeighbourLists};
+#[cfg(test)]
 use glam::Vec3A;
-use rayon::prelude::*;
 
 /// $2(d + 2)$ for three dimensions.
-const FACTOR: Real = 10.0;
+pub(crate) const FACTOR: Real = 10.0;
 
-/// What the viscosity pass reads (slot order).
+/// The denominator's regularisation $0.01 h^2$, as a fraction of $h^2$.
+pub(crate) const EPSILON: Real = 0.01;
+
+/// What the scalar reference reads (slot order).
+#[cfg(test)]
 pub struct ViscosityInput<'a> {
     /// Positions (m).
     pub x: &'a [Vec3A],
@@ -54,19 +61,18 @@ pub struct ViscosityInput<'a> {
     pub boundary: Option<&'a BoundaryParticles>,
 }
 
-/// Adds the viscous acceleration of every particle to `accel` (m/s^2). Each particle's sum
-/// runs over its list in slot order (deterministic for any thread count).
+/// Adds the viscous acceleration of every particle to `accel` (m/s^2), pair by pair.
+#[cfg(test)]
 pub fn add_ihmsen2014(input: &ViscosityInput, accel: &mut [Vec3A]) {
     let kernel = CubicSpline::new(input.support_radius);
-    let eps = 0.01 * input.support_radius * input.support_radius;
-    accel
-        .par_iter_mut()
-        .enumerate()
-        .with_min_len(CHUNK)
-        .for_each(|(i, a)| *a += acceleration(input, &kernel, eps, i));
+    let eps = EPSILON * input.support_radius * input.support_radius;
+    for (i, a) in accel.iter_mut().enumerate() {
+        *a += acceleration(input, &kernel, eps, i);
+    }
 }
 
 /// The viscous acceleration of particle `i` (see the module docs).
+#[cfg(test)]
 fn acceleration(input: &ViscosityInput, kernel: &CubicSpline, eps: Real, i: usize) -> Vec3A {
     let (x_i, v_i, rho_i) = (input.x[i], input.v[i], input.density[i]);
     let pair = |x_j: Vec3A, v_j: Vec3A| {
@@ -117,22 +123,17 @@ mod tests {
         sim
     }
 
-    fn accelerations(sim: &Simulation, mu: Real) -> Vec<Vec3A> {
-        let input = ViscosityInput {
-            x: sim.positions(),
-            v: sim.velocities(),
-            density: sim.densities(),
-            neighbours: sim.neighbour_lists(),
-            mass: sim.params.particle_mass,
-            support_radius: sim.params.support_radius,
-            viscosity: mu,
-            boundary_viscosity: 0.0,
-            rest_density: sim.params.rest_density,
-            boundary: None,
-        };
-        let mut a = vec![Vec3A::ZERO; sim.len()];
-        add_ihmsen2014(&input, &mut a);
-        a
+    /// The engine's viscous accelerations (the force pass's lanes) with this model and
+    /// viscosity `mu`: no pressure sums (DFSPH's force pass), no gravity, no surface tension.
+    fn accelerations(sim: &mut Simulation, mu: Real) -> Vec<Vec3A> {
+        sim.params.viscosity = mu;
+        sim.params.boundary_viscosity = 0.0;
+        sim.params.viscosity_kernel = crate::params::ViscosityKernel::Ihmsen2014;
+        sim.params.pressure_solver = crate::solver::PressureSolver::Dfsph;
+        sim.params.surface_tension = 0.0;
+        sim.compute_surface_forces();
+        sim.compute_accelerations();
+        sim.accelerations().to_vec()
     }
 
     #[test]
@@ -145,12 +146,12 @@ mod tests {
             .collect();
         let mut rand_v = lcg(11);
         let params = Params::default();
-        let sim = prepared(
+        let mut sim = prepared(
             x,
             |_| Vec3A::new(rand_v(), rand_v(), rand_v()) - 0.5,
             params,
         );
-        let a = accelerations(&sim, 10.0);
+        let a = accelerations(&mut sim, 10.0);
         let m = params.particle_mass as f64;
         let total = a.iter().fold([0.0f64; 3], |s, a| {
             [
@@ -185,12 +186,12 @@ mod tests {
                 .collect();
             let mu = 1.0;
             for quadratic in [false, true] {
-                let sim = prepared(
+                let mut sim = prepared(
                     x.clone(),
                     |p| Vec3A::new(if quadratic { p.y * p.y } else { p.y }, 0.0, 0.0),
                     params,
                 );
-                let a = accelerations(&sim, mu);
+                let a = accelerations(&mut sim, mu);
                 let (mut sum, mut count) = (Vec3A::ZERO, 0);
                 for (slot, p) in sim.positions().iter().enumerate() {
                     if p.abs().max_element() < 1.6 * s {
@@ -223,54 +224,36 @@ mod tests {
     }
 
     #[test]
-    fn the_force_pass_applies_this_model_alone_when_it_is_chosen() {
-        // With ihmsen2014 chosen, the engine's acceleration is the inviscid one plus this
-        // pass: the fused Müller sums contribute nothing.
+    fn the_force_pass_lanes_match_the_pair_by_pair_formula() {
+        // A jittered lattice with a shear flow: the engine's SIMD sums against the scalar
+        // formula of the module docs, per particle, to f32 round-off of the terms' scale.
         let mut rand = lcg(3);
         let x: Vec<Vec3A> = lattice([8, 8, 8], 0.02)
             .into_iter()
             .map(|p| p + 0.004 * Vec3A::new(rand(), rand(), rand()))
             .collect();
         let shear = |p: Vec3A| Vec3A::new(p.y * p.y, 0.0, p.x);
-        let chosen = Params {
-            viscosity: 5.0,
-            boundary_viscosity: 0.0,
-            viscosity_kernel: crate::params::ViscosityKernel::Ihmsen2014,
-            ..Params::default()
-        };
-        let mut viscous = prepared(x.clone(), shear, chosen);
-        viscous.compute_surface_forces();
-        viscous.compute_accelerations();
-        let mut inviscid = prepared(
-            x,
-            shear,
-            Params {
-                viscosity: 0.0,
-                ..chosen
-            },
-        );
-        inviscid.compute_surface_forces();
-        inviscid.compute_accelerations();
-        let mut expected = inviscid.accelerations().to_vec();
+        let mut sim = prepared(x, shear, Params::default());
+        let mu = 5.0;
+        let lanes = accelerations(&mut sim, mu);
         let input = ViscosityInput {
-            x: inviscid.positions(),
-            v: inviscid.velocities(),
-            density: inviscid.densities(),
-            neighbours: inviscid.neighbour_lists(),
-            mass: chosen.particle_mass,
-            support_radius: chosen.support_radius,
-            viscosity: chosen.viscosity,
+            x: sim.positions(),
+            v: sim.velocities(),
+            density: sim.densities(),
+            neighbours: sim.neighbour_lists(),
+            mass: sim.params.particle_mass,
+            support_radius: sim.params.support_radius,
+            viscosity: mu,
             boundary_viscosity: 0.0,
-            rest_density: chosen.rest_density,
+            rest_density: sim.params.rest_density,
             boundary: None,
         };
-        add_ihmsen2014(&input, &mut expected);
-        assert_eq!(viscous.accelerations(), &expected[..]);
-        assert!(
-            expected
-                .iter()
-                .zip(inviscid.accelerations())
-                .any(|(a, b)| (*a - *b).length() > 1e-3)
-        );
+        let mut reference = vec![Vec3A::ZERO; sim.len()];
+        add_ihmsen2014(&input, &mut reference);
+        let scale = reference.iter().map(|a| a.length()).fold(0.0, Real::max);
+        assert!(scale > 1e-3, "a flow with a Laplacian: {scale}");
+        for (slot, (a, b)) in lanes.iter().zip(&reference).enumerate() {
+            assert!((*a - *b).length() < 1e-5 * scale, "slot {slot}: {a} vs {b}");
+        }
     }
 }

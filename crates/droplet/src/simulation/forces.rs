@@ -1,16 +1,19 @@
 //! The force pass: pressure, viscosity, the fused colour field and gravity in one SIMD
 //! pass over the neighbour lists, and the boundary particles' pressure and friction.
+//! Which pressure and viscosity sums its lanes compute is chosen once per pass
+//! ([`PressureForce`], [`ViscousPass`]); a solver that applies the pressure itself
+//! (DFSPH) gets no pressure sums.
 
 use super::{Params, Simulation, ViscosityKernel};
 use crate::Real;
 use crate::block::{LANES, LanePair, NoTerm, PairTerm, gather_lanes, gather_scalars};
 use crate::boundary::BoundaryParticles;
-use crate::kernel::{Poly6, Spiky, Viscosity};
-use crate::neighbours::{CHUNK, NeighbourLists};
+use crate::kernel::{CubicSpline, Poly6, Spiky, Viscosity};
+use crate::neighbours::CHUNK;
 use crate::solver::PressureForce;
 use crate::surface::SurfaceModel;
 use crate::surface::color_field::ColorFieldTerm;
-use crate::viscosity::{self, ViscosityInput};
+use crate::viscosity;
 use glam::Vec3A;
 use rayon::prelude::*;
 
@@ -29,24 +32,6 @@ impl Simulation {
             SurfaceModel::Fused => self.force_pass(&NoTerm, SurfaceSource::Fused),
             SurfaceModel::Stage(_) => self.force_pass(&NoTerm, SurfaceSource::Stage),
         }
-        if let ViscousPass::Separate = ViscousPass::of(self.params.viscosity_kernel) {
-            let p = &mut self.particles;
-            let input = ViscosityInput {
-                x: &p.x,
-                v: &p.v,
-                density: &p.density,
-                neighbours: NeighbourLists::new(&p.neighbours),
-                mass: self.params.particle_mass,
-                support_radius: self.params.support_radius,
-                viscosity: self.params.viscosity,
-                boundary_viscosity: self.params.boundary_viscosity,
-                rest_density: self.params.rest_density,
-                boundary: self.boundary.as_deref(),
-            };
-            if input.viscosity > 0.0 || input.boundary_viscosity > 0.0 {
-                viscosity::add_ihmsen2014(&input, &mut p.acceleration);
-            }
-        }
     }
 
     /// The force pass with the fused term `term`; `surface` says where the surface force
@@ -56,21 +41,11 @@ impl Simulation {
         let gravity = self.gravity();
         let p = &mut self.particles;
         p.acceleration.resize(n, Vec3A::ZERO);
-        let fused = ViscousPass::of(self.params.viscosity_kernel);
-        let ctx = ForceContext {
-            poly6: Poly6::new(self.params.support_radius),
-            spiky: Spiky::new(self.params.support_radius),
-            viscosity_kernel: Viscosity::new(self.params.support_radius),
-            params: Params {
-                // A separate viscosity pass adds its own; the fused sums are then unused.
-                viscosity: fused.fused_share(self.params.viscosity),
-                boundary_viscosity: fused.fused_share(self.params.boundary_viscosity),
-                ..self.params
-            },
-            poly6_viscosity: matches!(fused, ViscousPass::FusedPoly6),
+        let ctx = ForceContext::new(
+            self.params,
             gravity,
-            tait: self.params.pressure_solver.model().force == PressureForce::TaitPoly6,
-        };
+            self.params.pressure_solver.model().force,
+        );
         p.surface_flag.resize(n, 0);
         let (x, v, pressure, volume, density) = (&p.x, &p.v, &p.pressure, &p.volume, &p.density);
         let surface_force = &p.surface_force;
@@ -120,34 +95,37 @@ impl Simulation {
     }
 }
 
-/// Where the viscosity is computed, chosen from [`ViscosityKernel`] in one match.
-#[derive(Clone, Copy, Debug)]
+/// The viscosity sums of the force pass's lanes, chosen from [`ViscosityKernel`] in one
+/// match.
+#[derive(Clone, Copy, Debug, PartialEq)]
 enum ViscousPass {
-    /// In the force pass's lanes with Müller 2003's viscosity kernel Laplacian.
-    FusedMuller,
-    /// In the force pass's lanes with the poly6 Laplacian.
-    FusedPoly6,
-    /// A pass of its own after the force pass ([`crate::viscosity`]).
-    Separate,
+    /// Müller 2003's viscosity kernel Laplacian times $v_j - v_i$.
+    Muller,
+    /// The poly6 Laplacian times $v_j - v_i$.
+    Poly6,
+    /// Ihmsen et al. 2014's pair-axis form with the cubic spline's gradient
+    /// ([`crate::viscosity`]).
+    Ihmsen,
 }
 
 impl ViscousPass {
     fn of(kernel: ViscosityKernel) -> Self {
         match kernel {
-            ViscosityKernel::Muller2003 => Self::FusedMuller,
-            ViscosityKernel::Poly6 => Self::FusedPoly6,
-            ViscosityKernel::Ihmsen2014 => Self::Separate,
-        }
-    }
-
-    /// The part of a viscosity `mu` the force pass applies.
-    fn fused_share(self, mu: Real) -> Real {
-        match self {
-            Self::FusedMuller | Self::FusedPoly6 => mu,
-            Self::Separate => 0.0,
+            ViscosityKernel::Muller2003 => Self::Muller,
+            ViscosityKernel::Poly6 => Self::Poly6,
+            ViscosityKernel::Ihmsen2014 => Self::Ihmsen,
         }
     }
 }
+
+/// The lanes' pressure sums ([`PressureForce`] as a const generic).
+const P_SPIKY: u8 = 0;
+const P_TAIT: u8 = 1;
+const P_NONE: u8 = 2;
+/// The lanes' viscosity sums ([`ViscousPass`] as a const generic).
+const V_MULLER: u8 = 0;
+const V_POLY6: u8 = 1;
+const V_IHMSEN: u8 = 2;
 
 /// Where the force pass takes the surface force from.
 #[derive(Clone, Copy, Debug)]
@@ -183,15 +161,30 @@ struct ForceContext {
     poly6: Poly6,
     spiky: Spiky,
     viscosity_kernel: Viscosity,
+    cubic: CubicSpline,
     params: Params,
     gravity: Vec3A,
-    /// The fused viscosity uses the poly6 Laplacian (else Müller 2003's kernel).
-    poly6_viscosity: bool,
-    /// The solver's pressure force is Tait's (chosen once per pass, not per particle).
-    tait: bool,
+    /// The viscosity sums (chosen once per pass, not per particle).
+    viscous: ViscousPass,
+    /// The pressure sums.
+    pressure: PressureForce,
 }
 
 impl ForceContext {
+    fn new(params: Params, gravity: Vec3A, pressure: PressureForce) -> Self {
+        let h = params.support_radius;
+        Self {
+            poly6: Poly6::new(h),
+            spiky: Spiky::new(h),
+            viscosity_kernel: Viscosity::new(h),
+            cubic: CubicSpline::new(h),
+            params,
+            gravity,
+            viscous: ViscousPass::of(params.viscosity_kernel),
+            pressure,
+        }
+    }
+
     /// Acceleration of particle `i`:
     ///
     /// - pressure, eq. (10): $f^p_i = -\sum_j m_j \frac{p_i + p_j}{2\rho_j}\nabla W_{spiky}$;
@@ -233,13 +226,17 @@ impl ForceContext {
             rho_i: density[i],
             density,
         };
-        let tait = self.tait;
-        let poly6_viscosity = self.poly6_viscosity;
-        let (sums, term_sums) = match (poly6_viscosity, tait) {
-            (false, false) => self.lane_sums::<T, false, false>(&n, term),
-            (true, false) => self.lane_sums::<T, true, false>(&n, term),
-            (false, true) => self.lane_sums::<T, false, true>(&n, term),
-            (true, true) => self.lane_sums::<T, true, true>(&n, term),
+        use {PressureForce as P, ViscousPass as V};
+        let (sums, term_sums) = match (self.pressure, self.viscous) {
+            (P::SymmetricSpiky, V::Muller) => self.lane_sums::<T, P_SPIKY, V_MULLER>(&n, term),
+            (P::SymmetricSpiky, V::Poly6) => self.lane_sums::<T, P_SPIKY, V_POLY6>(&n, term),
+            (P::SymmetricSpiky, V::Ihmsen) => self.lane_sums::<T, P_SPIKY, V_IHMSEN>(&n, term),
+            (P::TaitPoly6, V::Muller) => self.lane_sums::<T, P_TAIT, V_MULLER>(&n, term),
+            (P::TaitPoly6, V::Poly6) => self.lane_sums::<T, P_TAIT, V_POLY6>(&n, term),
+            (P::TaitPoly6, V::Ihmsen) => self.lane_sums::<T, P_TAIT, V_IHMSEN>(&n, term),
+            (P::InSolver, V::Muller) => self.lane_sums::<T, P_NONE, V_MULLER>(&n, term),
+            (P::InSolver, V::Poly6) => self.lane_sums::<T, P_NONE, V_POLY6>(&n, term),
+            (P::InSolver, V::Ihmsen) => self.lane_sums::<T, P_NONE, V_IHMSEN>(&n, term),
         };
         let f_pressure = Vec3A::new(sums[0], sums[1], sums[2]);
         let f_viscosity = Vec3A::new(sums[3], sums[4], sums[5]);
@@ -255,9 +252,11 @@ impl ForceContext {
 
     /// Acceleration from the boundary particles `near` of a fluid particle (Akinci et al.
     /// 2012): pressure $-\sum_k \Psi_k \frac{p_i}{\rho_i^2}\nabla W_{ik}$ (the gradient of
-    /// the fluid's pressure force: spiky for the seed, poly6 for WCSPH) and friction
-    /// $\frac{\mu_b}{\rho_i}\sum_k \frac{\Psi_k}{\rho_0}(v_k - v_i)\nabla^2 W_{ik}$. Sums in
-    /// slot order of the boundary grid (deterministic).
+    /// the fluid's pressure force: spiky for the seed, poly6 for WCSPH; none when the
+    /// solver applies the pressure) and friction: with Müller's or the poly6 viscosity
+    /// $\frac{\mu_b}{\rho_i}\sum_k \frac{\Psi_k}{\rho_0}(v_k - v_i)\nabla^2 W_{ik}$, with
+    /// Ihmsen's the pair-axis form of [`crate::viscosity`]. Sums in slot order of the
+    /// boundary grid (deterministic).
     #[inline]
     fn boundary_acceleration(
         &self,
@@ -272,20 +271,31 @@ impl ForceContext {
         let rho_0 = self.params.rest_density;
         let pressure_factor = -rho_0 * p_i / (rho_i * rho_i);
         let friction = self.params.boundary_viscosity / rho_i;
-        let tait_form = self.tait;
+        let h = self.params.support_radius;
+        let eps = viscosity::EPSILON * h * h;
         let mut a = Vec3A::ZERO;
         for &k in near {
             let k = k as usize;
             let x_ik = x_i - xb[k];
             let r = x_ik.length();
             let vol = volume[k];
-            let grad = if tait_form {
-                self.poly6.gradient(x_ik, r * r)
-            } else {
-                self.spiky.gradient(x_ik, r)
+            a += (pressure_factor * vol)
+                * match self.pressure {
+                    PressureForce::TaitPoly6 => self.poly6.gradient(x_ik, r * r),
+                    PressureForce::SymmetricSpiky => self.spiky.gradient(x_ik, r),
+                    PressureForce::InSolver => Vec3A::ZERO,
+                };
+            a += match self.viscous {
+                ViscousPass::Muller | ViscousPass::Poly6 => {
+                    (friction * vol * self.viscosity_kernel.laplacian(r)) * (vb[k] - v_i)
+                }
+                // Psi_k / (rho_i rho_0) = V_k / rho_i.
+                ViscousPass::Ihmsen => {
+                    self.cubic.gradient(x_ik, r)
+                        * (viscosity::FACTOR * friction * vol * (v_i - vb[k]).dot(x_ik)
+                            / (r * r + eps))
+                }
             };
-            a += (pressure_factor * vol) * grad;
-            a += (friction * vol * self.viscosity_kernel.laplacian(r)) * (vb[k] - v_i);
         }
         a
     }
@@ -294,7 +304,7 @@ impl ForceContext {
     /// `[f_p (3), sum V (v_j - v_i) lap W (3)]` and the fused term's sums. Lanes are reduced
     /// in a fixed order, so the result does not depend on the thread count.
     #[inline(always)]
-    fn lane_sums<T: PairTerm, const POLY6_VISCOSITY: bool, const TAIT: bool>(
+    fn lane_sums<T: PairTerm, const PRESSURE: u8, const VISCOSITY: u8>(
         &self,
         nb: &Neighbourhood,
         term: &T,
@@ -309,6 +319,9 @@ impl ForceContext {
         // position and velocity and the constants did not fit in 16 SSE registers).
         let (three_h2, seven) = (f32x4::splat(3.0 * h * h), f32x4::splat(7.0));
         let r_min = f32x4::splat(1e-6 * h);
+        let (inv_h, one, half) = (f32x4::splat(1.0 / h), f32x4::splat(1.0), f32x4::splat(0.5));
+        let (twelve, eighteen, six) = (f32x4::splat(12.0), f32x4::splat(18.0), f32x4::splat(6.0));
+        let eps = f32x4::splat(viscosity::EPSILON * h * h);
         let mut acc = [zero; 6];
         let mut term_acc = term.zero();
         let (xi, yi, zi) = (
@@ -348,15 +361,6 @@ impl ForceContext {
                 let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
                 let (dvx, dvy, dvz) = (vxj - vxi, vyj - vyi, vzj - vzi);
                 let vol = mask(gather_scalars(volume, &j));
-                let p_j = gather_scalars(pressure, &j);
-                let pv = if TAIT {
-                    // m rho_i (p_i / rho_i^2 + p_j / rho_j^2): Becker & Teschner 2007 eq. (6),
-                    // times rho_i because the sum is divided by rho_i afterwards.
-                    let rho_j = gather_scalars(density, &j);
-                    mask(mass * (p_over_rho_i + rho_i * p_j / (rho_j * rho_j)))
-                } else {
-                    (p_i + p_j) * vol
-                };
                 let r2 = dx * dx + dy * dy + dz * dz;
                 let r = r2.sqrt();
                 let d = (hv - r).fast_max(zero);
@@ -367,23 +371,43 @@ impl ForceContext {
                 // resting column at mu = 0.5 Pa s boiled at 3.2 m/s r.m.s. (energy pumped in by
                 // the mismatch, growing with the sound speed); with poly6, 0.08 m/s.
                 let q = (h2v - r2).fast_max(zero);
-                let g_p = if TAIT {
-                    pv * q * q
+                if PRESSURE != P_NONE {
+                    let p_j = gather_scalars(pressure, &j);
+                    let g_p = if PRESSURE == P_TAIT {
+                        // m rho_i (p_i / rho_i^2 + p_j / rho_j^2): Becker & Teschner 2007 eq.
+                        // (6), times rho_i because the sum is divided by rho_i afterwards.
+                        let rho_j = gather_scalars(density, &j);
+                        mask(mass * (p_over_rho_i + rho_i * p_j / (rho_j * rho_j))) * q * q
+                    } else {
+                        (p_i + p_j) * vol * d * d / r.fast_max(r_min)
+                    };
+                    acc[0] += g_p * dx;
+                    acc[1] += g_p * dy;
+                    acc[2] += g_p * dz;
+                }
+                if VISCOSITY == V_IHMSEN {
+                    // V_j (v_ij . x_ij) / (r^2 + eps) W'(r) / r, along x_ij; W' without its
+                    // constant k / h, which multiplies the finished sum.
+                    let s = r * inv_h;
+                    let inner = (eighteen * s - twelve) * s;
+                    let outer = (one - s).fast_max(zero);
+                    let slope = s.simd_le(half).select(inner, -six * outer * outer);
+                    let along = -(dvx * dx + dvy * dy + dvz * dz);
+                    let w_v = vol * along / (r2 + eps) * slope / r.fast_max(r_min);
+                    acc[3] += w_v * dx;
+                    acc[4] += w_v * dy;
+                    acc[5] += w_v * dz;
                 } else {
-                    pv * d * d / r.fast_max(r_min)
-                };
-                acc[0] += g_p * dx;
-                acc[1] += g_p * dy;
-                acc[2] += g_p * dz;
-                let lap_v = if POLY6_VISCOSITY {
-                    q * (three_h2 - seven * r2)
-                } else {
-                    d
-                };
-                let w_v = vol * lap_v;
-                acc[3] += w_v * dvx;
-                acc[4] += w_v * dvy;
-                acc[5] += w_v * dvz;
+                    let lap_v = if VISCOSITY == V_POLY6 {
+                        q * (three_h2 - seven * r2)
+                    } else {
+                        d
+                    };
+                    let w_v = vol * lap_v;
+                    acc[3] += w_v * dvx;
+                    acc[4] += w_v * dvy;
+                    acc[5] += w_v * dvz;
+                }
                 if T::ACTIVE {
                     let pairs = LanePair {
                         volume: vol,
@@ -410,12 +434,14 @@ impl ForceContext {
             chunk_sums!(j, |w: f32x4| w & live);
         }
         let poly6_grad = self.poly6.gradient_norm();
-        let pressure_factor = if TAIT {
-            -poly6_grad
-        } else {
-            -0.5 * self.spiky.gradient_factor_norm()
+        let pressure_factor = match PRESSURE {
+            P_TAIT => -poly6_grad,
+            P_SPIKY => -0.5 * self.spiky.gradient_factor_norm(),
+            _ => 0.0,
         };
-        let viscosity_factor = if POLY6_VISCOSITY {
+        let viscosity_factor = if VISCOSITY == V_IHMSEN {
+            viscosity::FACTOR * self.cubic.normalisation() * self.cubic.inverse_support_radius()
+        } else if VISCOSITY == V_POLY6 {
             poly6_grad
         } else {
             self.viscosity_kernel.laplacian_norm()
@@ -449,14 +475,10 @@ mod tests {
     /// The neighbour sums of one particle computed term by term from `kernel.rs`, in f64:
     /// `[f_p (3), sum V (v_j - v_i) lap W (3), n (3), lap C]` as `lane_sums` defines them,
     /// and the sums of the terms' magnitudes (the scale of each sum's rounding).
-    fn scalar_sums(
-        ctx: &ForceContext,
-        nb: &Neighbourhood,
-        tait: bool,
-        poly6_visc: bool,
-    ) -> ([f64; 10], [f64; 10]) {
+    fn scalar_sums(ctx: &ForceContext, nb: &Neighbourhood) -> ([f64; 10], [f64; 10]) {
         let (mut out, mut magnitude) = ([0.0f64; 10], [0.0f64; 10]);
         let m = ctx.params.particle_mass;
+        let h = ctx.params.support_radius;
         for &j in nb.neighbours {
             let j = j as usize;
             let x_ij = nb.x_i - nb.x[j];
@@ -471,19 +493,27 @@ mod tests {
                 magnitude[9] += lap_c.abs() as f64;
                 continue;
             }
-            let f_p = if tait {
-                let (rho_i, rho_j) = (nb.rho_i, nb.density[j]);
-                -ctx.poly6.gradient(x_ij, r2)
-                    * (m * rho_i * (nb.p_i / (rho_i * rho_i) + nb.pressure[j] / (rho_j * rho_j)))
-            } else {
-                -0.5 * (nb.p_i + nb.pressure[j]) * vol * ctx.spiky.gradient(x_ij, r)
+            let f_p = match ctx.pressure {
+                PressureForce::TaitPoly6 => {
+                    let (rho_i, rho_j) = (nb.rho_i, nb.density[j]);
+                    -ctx.poly6.gradient(x_ij, r2)
+                        * (m * rho_i
+                            * (nb.p_i / (rho_i * rho_i) + nb.pressure[j] / (rho_j * rho_j)))
+                }
+                PressureForce::SymmetricSpiky => {
+                    -0.5 * (nb.p_i + nb.pressure[j]) * vol * ctx.spiky.gradient(x_ij, r)
+                }
+                PressureForce::InSolver => Vec3A::ZERO,
             };
-            let lap_v = if poly6_visc {
-                ctx.poly6.laplacian_r2(r2)
-            } else {
-                ctx.viscosity_kernel.laplacian(r)
+            let f_v = match ctx.viscous {
+                ViscousPass::Poly6 => vol * ctx.poly6.laplacian_r2(r2) * (nb.v[j] - nb.v_i),
+                ViscousPass::Muller => vol * ctx.viscosity_kernel.laplacian(r) * (nb.v[j] - nb.v_i),
+                ViscousPass::Ihmsen => {
+                    let eps = viscosity::EPSILON * h * h;
+                    ctx.cubic.gradient(x_ij, r)
+                        * (viscosity::FACTOR * vol * (nb.v_i - nb.v[j]).dot(x_ij) / (r2 + eps))
+                }
             };
-            let f_v = vol * lap_v * (nb.v[j] - nb.v_i);
             let n = vol * ctx.poly6.gradient(x_ij, r2);
             let lap_c = vol * ctx.poly6.laplacian_r2(r2);
             let terms = [
@@ -501,8 +531,8 @@ mod tests {
         (sums, Some(colour))
     }
 
-    /// Every SIMD variant of the force pass (surface tension on/off, poly6 or Müller
-    /// viscosity Laplacian, seed or Tait pressure) against [`scalar_sums`] on random
+    /// Every SIMD variant of the force pass (surface tension on/off; Müller, poly6 or
+    /// Ihmsen viscosity; seed, Tait or no pressure) against [`scalar_sums`] on random
     /// neighbourhoods of 1 to 70 neighbours (whole and partial lane chunks, some beyond
     /// the support radius, the particle itself included). Tolerance: 1e-4 of the sum of
     /// the terms' magnitudes per component (f32 sums in another order).
@@ -535,32 +565,44 @@ mod tests {
                 rho_i: density[i],
                 density: &density,
             };
-            let ctx = ForceContext {
-                poly6: Poly6::new(h),
-                spiky: Spiky::new(h),
-                viscosity_kernel: Viscosity::new(h),
-                params: Params {
-                    support_radius: h,
-                    particle_mass: 0.008,
-                    ..Params::default()
-                },
-                gravity: Vec3A::ZERO,
-                poly6_viscosity: false,
-                tait: false,
+            let params = Params {
+                support_radius: h,
+                particle_mass: 0.008,
+                ..Params::default()
             };
-            for variant in 0..8 {
-                let (tension, poly6_visc, tait) =
-                    (variant & 1 == 1, variant & 2 == 2, variant & 4 == 4);
+            use {PressureForce as P, ViscosityKernel as K};
+            for variant in 0..18 {
+                let tension = variant % 2 == 1;
+                let pressure = [P::SymmetricSpiky, P::TaitPoly6, P::InSolver][variant / 6];
+                let kernel = [K::Muller2003, K::Poly6, K::Ihmsen2014][(variant / 2) % 3];
+                let ctx = ForceContext::new(
+                    Params {
+                        viscosity_kernel: kernel,
+                        ..params
+                    },
+                    Vec3A::ZERO,
+                    pressure,
+                );
                 let term = ColorFieldTerm::new(h, 1.0, 0.0);
-                let (simd, colour) = match variant {
-                    0 => (ctx.lane_sums::<NoTerm, false, false>(&nb, &NoTerm).0, None),
-                    2 => (ctx.lane_sums::<NoTerm, true, false>(&nb, &NoTerm).0, None),
-                    4 => (ctx.lane_sums::<NoTerm, false, true>(&nb, &NoTerm).0, None),
-                    6 => (ctx.lane_sums::<NoTerm, true, true>(&nb, &NoTerm).0, None),
-                    1 => split(ctx.lane_sums::<_, false, false>(&nb, &term)),
-                    3 => split(ctx.lane_sums::<_, true, false>(&nb, &term)),
-                    5 => split(ctx.lane_sums::<_, false, true>(&nb, &term)),
-                    _ => split(ctx.lane_sums::<_, true, true>(&nb, &term)),
+                macro_rules! sums {
+                    ($p:expr, $v:expr) => {
+                        if tension {
+                            split(ctx.lane_sums::<_, $p, $v>(&nb, &term))
+                        } else {
+                            (ctx.lane_sums::<NoTerm, $p, $v>(&nb, &NoTerm).0, None)
+                        }
+                    };
+                }
+                let (simd, colour) = match (pressure, ctx.viscous) {
+                    (P::SymmetricSpiky, ViscousPass::Muller) => sums!(P_SPIKY, V_MULLER),
+                    (P::SymmetricSpiky, ViscousPass::Poly6) => sums!(P_SPIKY, V_POLY6),
+                    (P::SymmetricSpiky, ViscousPass::Ihmsen) => sums!(P_SPIKY, V_IHMSEN),
+                    (P::TaitPoly6, ViscousPass::Muller) => sums!(P_TAIT, V_MULLER),
+                    (P::TaitPoly6, ViscousPass::Poly6) => sums!(P_TAIT, V_POLY6),
+                    (P::TaitPoly6, ViscousPass::Ihmsen) => sums!(P_TAIT, V_IHMSEN),
+                    (P::InSolver, ViscousPass::Muller) => sums!(P_NONE, V_MULLER),
+                    (P::InSolver, ViscousPass::Poly6) => sums!(P_NONE, V_POLY6),
+                    (P::InSolver, ViscousPass::Ihmsen) => sums!(P_NONE, V_IHMSEN),
                 };
                 assert_eq!(colour.is_some(), tension);
                 let mut all = [0.0; 10];
@@ -569,14 +611,14 @@ mod tests {
                     all[6..].copy_from_slice(&c);
                 }
                 let simd = all;
-                let (reference, magnitude) = scalar_sums(&ctx, &nb, tait, poly6_visc);
+                let (reference, magnitude) = scalar_sums(&ctx, &nb);
                 let components = if tension { 10 } else { 6 };
                 for k in 0..components {
                     let err = (simd[k] as f64 - reference[k]).abs();
                     assert!(
                         err <= 1e-4 * magnitude[k] + 1e-30,
                         "case {case} ({n} neighbours), variant tension={tension} \
-                         poly6_viscosity={poly6_visc} tait={tait}, sum {k}: SIMD {} vs scalar {}",
+                         {pressure:?} {kernel:?}, sum {k}: SIMD {} vs scalar {}",
                         simd[k],
                         reference[k]
                     );

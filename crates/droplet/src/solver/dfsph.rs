@@ -44,10 +44,11 @@
 
 use super::{IterativeParams, SolveReport};
 use crate::Real;
+use crate::block::{LANES, gather_lanes};
 use crate::container::BoxFrame;
 use crate::kernel::CubicSpline;
 use crate::neighbours::{CHUNK as LIST_CHUNK, ChunkNeighbours, NeighbourLists};
-use glam::Vec3A;
+use glam::{Vec3, Vec3A};
 use rayon::prelude::*;
 
 /// Fixed chunk size for parallel loops and deterministic sums.
@@ -86,14 +87,14 @@ pub struct DfsphScratch {
 /// kernel (a square root and a branch per pair).
 #[derive(Clone, Debug, Default)]
 pub struct PairGradients {
-    fluid: Vec<Vec<Vec3A>>,
-    boundary: Vec<Vec<Vec3A>>,
+    fluid: Vec<Vec<Vec3>>,
+    boundary: Vec<Vec<Vec3>>,
 }
 
 impl PairGradients {
     /// Fluid neighbours of `slot` with their gradients.
     #[inline(always)]
-    fn fluid<'g>(&'g self, lists: &'g [ChunkNeighbours], slot: usize) -> (&'g [u32], &'g [Vec3A]) {
+    fn fluid<'g>(&'g self, lists: &'g [ChunkNeighbours], slot: usize) -> (&'g [u32], &'g [Vec3]) {
         let (c, k) = (slot / LIST_CHUNK, slot % LIST_CHUNK);
         let l = &lists[c];
         let r = l.starts[k] as usize..l.starts[k + 1] as usize;
@@ -106,7 +107,7 @@ impl PairGradients {
         &'g self,
         lists: &'g [ChunkNeighbours],
         slot: usize,
-    ) -> (&'g [u32], &'g [Vec3A]) {
+    ) -> (&'g [u32], &'g [Vec3]) {
         let (c, k) = (slot / LIST_CHUNK, slot % LIST_CHUNK);
         let l = &lists[c];
         if l.boundary_starts.is_empty() {
@@ -117,12 +118,13 @@ impl PairGradients {
     }
 
     fn heap_bytes(&self) -> usize {
-        16 * self
-            .fluid
-            .iter()
-            .chain(&self.boundary)
-            .map(Vec::capacity)
-            .sum::<usize>()
+        std::mem::size_of::<Vec3>()
+            * self
+                .fluid
+                .iter()
+                .chain(&self.boundary)
+                .map(Vec::capacity)
+                .sum::<usize>()
     }
 }
 
@@ -215,7 +217,7 @@ impl DfsphInput<'_> {
             let vb = b.velocities();
             let (slots, g) = gradients.boundary(self.neighbours.chunks(), i);
             for (&k, &g) in slots.iter().zip(g) {
-                f(g, vb[k as usize]);
+                f(g.into(), vb[k as usize]);
             }
         }
     }
@@ -242,18 +244,19 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
             for k in 0..(n - first).min(LIST_CHUNK) {
                 let x_i = input.x[first + k];
                 let r = l.starts[k] as usize..l.starts[k + 1] as usize;
-                gf.extend(
-                    l.slots[r]
-                        .iter()
-                        .map(|&j| input.grad(x_i - input.x[j as usize])),
-                );
+                push_gradients(&input.kernel, x_i, input.x, &l.slots[r], |_| 1.0, gf);
                 if let (Some(b), false) = (input.boundary, l.boundary_starts.is_empty()) {
-                    let (xb, volume) = (b.positions(), b.volumes());
+                    let volume = b.volumes();
                     let r = l.boundary_starts[k] as usize..l.boundary_starts[k + 1] as usize;
-                    gb.extend(l.boundary_slots[r].iter().map(|&kb| {
-                        let kb = kb as usize;
-                        input.grad(x_i - xb[kb]) * (input.rest_density * volume[kb])
-                    }));
+                    let weight = |kb: usize| input.rest_density * volume[kb];
+                    push_gradients(
+                        &input.kernel,
+                        x_i,
+                        b.positions(),
+                        &l.boundary_slots[r],
+                        weight,
+                        gb,
+                    );
                 }
             }
         });
@@ -272,7 +275,7 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
             let mut sum_grad = Vec3A::ZERO;
             let mut sum_sq = 0.0;
             for &g in gradients.fluid(lists, i).1 {
-                let g = g * input.mass;
+                let g = Vec3A::from(g) * input.mass;
                 sum_grad += g;
                 sum_sq += g.length_squared();
             }
@@ -284,6 +287,41 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
                 0.0
             };
         });
+}
+
+/// Appends $w(j) \nabla W(x_i - x_j)$ for each `j` of `slots` to `out`, four pairs at a
+/// time in SIMD lanes (the square root and the spline's branch per pair cost 9 ns each
+/// when scalar, the largest part of the solver's set-up).
+#[inline]
+fn push_gradients(
+    kernel: &CubicSpline,
+    x_i: Vec3A,
+    x: &[Vec3A],
+    slots: &[u32],
+    weight: impl Fn(usize) -> Real,
+    out: &mut Vec<Vec3>,
+) {
+    use wide::f32x4;
+    let (xi, yi, zi) = (
+        f32x4::splat(x_i.x),
+        f32x4::splat(x_i.y),
+        f32x4::splat(x_i.z),
+    );
+    let whole = slots.chunks_exact(LANES);
+    let rest = whole.remainder();
+    for chunk in whole {
+        let j: [usize; LANES] = std::array::from_fn(|l| chunk[l] as usize);
+        let [xj, yj, zj] = gather_lanes(x, &j);
+        let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
+        let f =
+            kernel.gradient_factor_lanes(dx * dx + dy * dy + dz * dz) * f32x4::from(j.map(&weight));
+        let rows = f32x4::transpose([dx * f, dy * f, dz * f, f32x4::ZERO]);
+        out.extend(rows.map(|r| Vec3::from_slice(&r.to_array()[..3])));
+    }
+    for &j in rest {
+        let x_ij = x_i - x[j as usize];
+        out.push((kernel.gradient(x_ij, x_ij.length()) * weight(j as usize)).into());
+    }
 }
 
 /// Average of `f(i)` over `0..n`, summed in fixed chunks (deterministic).
@@ -314,7 +352,7 @@ fn pressure_accelerations(
             let mut a = Vec3A::ZERO;
             let (slots, g) = gradients.fluid(lists, i);
             for (&j, &g) in slots.iter().zip(g) {
-                a -= g * (input.mass * (q_i + q[j as usize]));
+                a -= Vec3A::from(g) * (input.mass * (q_i + q[j as usize]));
             }
             if q_i != 0.0 {
                 input.for_each_wall(gradients, i, input.x[i], |g, _| a -= g * q_i);
@@ -338,7 +376,7 @@ fn density_rate(
     let mut rate = 0.0;
     let (slots, g) = gradients.fluid(input.neighbours.chunks(), i);
     for (&j, &g) in slots.iter().zip(g) {
-        rate += input.mass * (v_i - v[j as usize]).dot(g);
+        rate += input.mass * (v_i - v[j as usize]).dot(g.into());
     }
     if solids_move {
         input.for_each_wall(gradients, i, input.x[i], |g, w| rate += (v_i - w).dot(g));
@@ -382,12 +420,13 @@ fn jacobi_solve(
     accel: &mut [Vec3A],
     residual: &mut [Real],
     v: &mut [Vec3A],
+    resolved: &(impl Fn(usize) -> bool + Sync),
 ) -> SolveReport {
     let n = input.x.len();
     let rho_0 = input.rest_density;
     let mut report = SolveReport::default();
     let dt2 = dt * dt;
-    warm_start(excess, q);
+    warm_start(excess, q, resolved);
     loop {
         pressure_accelerations(input, gradients, q, accel);
         let a: &[Vec3A] = accel;
@@ -397,7 +436,11 @@ fn jacobi_solve(
             .with_min_len(CHUNK)
             .for_each(|(i, (q_i, res))| {
                 let predicted = excess[i] + dt2 * density_rate(input, gradients, a, i, false);
-                *res = predicted.max(0.0) / rho_0;
+                *res = if resolved(i) {
+                    predicted.max(0.0) / rho_0
+                } else {
+                    0.0
+                };
                 *q_i = (*q_i + JACOBI_RELAXATION * predicted * alpha[i] / dt2).max(0.0);
             });
         let res: &[Real] = residual;
@@ -420,12 +463,19 @@ fn jacobi_solve(
 }
 
 /// Starts `q` from [`WARM_START`] times the last step's pressure where the particle is to
-/// be corrected, and from 0 elsewhere.
-fn warm_start(excess: &[Real], q: &mut [Real]) {
+/// be corrected (compressing, and resolved), and from 0 elsewhere.
+fn warm_start(excess: &[Real], q: &mut [Real], resolved: &(impl Fn(usize) -> bool + Sync)) {
     q.par_iter_mut()
         .zip(excess.par_iter())
+        .enumerate()
         .with_min_len(CHUNK)
-        .for_each(|(q, e)| *q = if *e > 0.0 { WARM_START * *q } else { 0.0 });
+        .for_each(|(i, (q, e))| {
+            *q = if *e > 0.0 && resolved(i) {
+                WARM_START * *q
+            } else {
+                0.0
+            }
+        });
 }
 
 /// Sets `excess[i] = f(i, rate_i)` with the density rate of `v` (fluid and moving solids).
@@ -445,6 +495,11 @@ fn set_excess(
 
 /// Divergence solve (BK17 algorithm 2): makes $D\rho/Dt \le 0$ up to the tolerance (the
 /// average compression rate times `dt`, relative to $\rho_0$) by correcting `v` in place.
+/// The source is the signed rate $\Delta t\,D\rho_i/Dt$: an expanding particle does not
+/// resist being pushed towards rest (clamping its rate to zero made it push back, and the
+/// resting layer of issue #13 kept more motion). A particle with fewer than
+/// [`MIN_DIVERGENCE_NEIGHBOURS`] neighbours (its divergence is not resolved) takes part in
+/// the solve but neither its error counts nor does it start warm.
 pub fn divergence_solve(
     input: &DfsphInput,
     params: &IterativeParams,
@@ -457,17 +512,14 @@ pub fn divergence_solve(
         &scratch.gradients,
         v,
         &mut scratch.excess,
-        |i, rate| {
-            let count = input.neighbours.of(i).len() + input.neighbours.boundary_of(i).len();
-            if count < MIN_DIVERGENCE_NEIGHBOURS {
-                0.0
-            } else {
-                dt * rate.max(0.0)
-            }
-        },
+        |_, rate| dt * rate,
     );
     let limits = (params.divergence_tolerance, 1, params.max_iterations);
-    solve(input, dt, limits, scratch, Some(v))
+    let resolved = |i: usize| {
+        input.neighbours.of(i).len() + input.neighbours.boundary_of(i).len()
+            >= MIN_DIVERGENCE_NEIGHBOURS
+    };
+    solve(input, dt, limits, scratch, Some(v), &resolved)
 }
 
 /// Constant-density solve (BK17 algorithm 3) on the predicted velocities `v_star`:
@@ -492,7 +544,7 @@ pub fn density_solve(
         params.min_iterations,
         params.max_iterations,
     );
-    solve(input, dt, limits, scratch, None)
+    solve(input, dt, limits, scratch, None, &|_| true)
 }
 
 /// Runs [`jacobi_solve`] on the scratch's excess: the divergence solve's pressure and
@@ -503,6 +555,7 @@ fn solve(
     limits: (Real, u32, u32),
     scratch: &mut DfsphScratch,
     v: Option<&mut [Vec3A]>,
+    resolved: &(impl Fn(usize) -> bool + Sync),
 ) -> SolveReport {
     let DfsphScratch {
         alpha,
@@ -519,7 +572,7 @@ fn solve(
         None => (pressure_rho2, &mut v_star[..]),
     };
     jacobi_solve(
-        input, dt, limits, gradients, excess, q, alpha, accel, residual, v,
+        input, dt, limits, gradients, excess, q, alpha, accel, residual, v, resolved,
     )
 }
 

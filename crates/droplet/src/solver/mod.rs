@@ -49,6 +49,9 @@ pub enum PressureForce {
     SymmetricSpiky,
     /// Becker & Teschner's $p_i/\rho_i^2 + p_j/\rho_j^2$ with the poly6 gradient.
     TaitPoly6,
+    /// None: the solver applies the pressure itself (DFSPH's density solve), and the force
+    /// pass skips the pressure sums.
+    InSolver,
 }
 
 /// What the shared passes need to know about a pressure solver
@@ -78,11 +81,10 @@ impl PressureSolver {
                 force: PressureForce::TaitPoly6,
                 divergence_free: false,
             },
-            // Its pressure term in the force pass sums zeros: the pressure acceleration comes
-            // from the density solve.
+            // The pressure acceleration comes from the density solve.
             Self::Dfsph => PressureModel {
                 state_equation: StateEquation::Solved,
-                force: PressureForce::SymmetricSpiky,
+                force: PressureForce::InSolver,
                 divergence_free: true,
             },
         }
