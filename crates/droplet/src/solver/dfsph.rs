@@ -78,6 +78,10 @@ pub struct DfsphScratch {
     pub residual: Vec<Real>,
     /// Kernel gradients of the step's neighbour pairs.
     pub gradients: PairGradients,
+    /// $G_i = \sum_j m_j \nabla W_{ij} + \sum_b g_b$ (the vector sum of [`compute_alpha`]):
+    /// with it the iterations' passes need no loop over the solids
+    /// ([`pressure_accelerations`]).
+    pub grad_sum: Vec<Vec3A>,
 }
 
 /// The kernel gradients of the step's neighbour pairs, aligned with the density pass's
@@ -137,6 +141,7 @@ impl DfsphScratch {
         self.excess.resize(n, 0.0);
         self.v_star.resize(n, Vec3A::ZERO);
         self.residual.resize(n, 0.0);
+        self.grad_sum.resize(n, Vec3A::ZERO);
     }
 
     /// Moves the warm-start pressures along with a counting sort of the particles
@@ -158,7 +163,7 @@ impl DfsphScratch {
             + self.pressure_rho2_v.capacity()
             + self.excess.capacity()
             + self.residual.capacity())
-            + 16 * (self.v_star.capacity() + self.accel.capacity())
+            + 16 * (self.v_star.capacity() + self.accel.capacity() + self.grad_sum.capacity())
             + self.gradients.heap_bytes()
     }
 }
@@ -266,12 +271,11 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
     // m^2 |grad W|^2 at r = h/2 times 10.
     let r = 0.5 * input.kernel.support_radius();
     let reference = 10.0 * (input.mass * input.grad(Vec3A::new(r, 0.0, 0.0)).x).powi(2);
-    scratch
-        .alpha
-        .par_iter_mut()
+    (&mut scratch.alpha[..], &mut scratch.grad_sum[..])
+        .into_par_iter()
         .enumerate()
         .with_min_len(CHUNK)
-        .for_each(|(i, alpha)| {
+        .for_each(|(i, (alpha, grad_sum))| {
             let mut sum_grad = Vec3A::ZERO;
             let mut sum_sq = 0.0;
             for &g in gradients.fluid(lists, i).1 {
@@ -281,6 +285,7 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
             }
             input.for_each_wall(gradients, i, input.x[i], |g, _| sum_grad += g);
             let denominator = sum_grad.length_squared() + sum_sq;
+            *grad_sum = sum_grad;
             *alpha = if denominator > 1e-3 * reference {
                 1.0 / denominator
             } else {
@@ -335,10 +340,13 @@ pub fn deterministic_mean(n: usize, f: impl Fn(usize) -> f64 + Sync) -> f64 {
 
 /// The pressure acceleration of `q` $= p/\rho^2$ (BK17 eqs. 9 and 15 with $\kappa/\rho = p/\rho^2$):
 /// $a_i = -\sum_j m_j (q_i + q_j) \nabla W_{ij} - q_i \sum_b g_b$; the solids push with
-/// the fluid particle's own pressure (mirrored, Akinci et al. 2012).
+/// the fluid particle's own pressure (mirrored, Akinci et al. 2012). Computed as
+/// $-q_i G_i - \sum_j m_j q_j \nabla W_{ij}$ with $G_i$ from [`compute_alpha`]: no loop
+/// over the solids, one product per pair fewer.
 fn pressure_accelerations(
     input: &DfsphInput,
     gradients: &PairGradients,
+    grad_sum: &[Vec3A],
     q: &[Real],
     accel: &mut [Vec3A],
 ) {
@@ -348,41 +356,45 @@ fn pressure_accelerations(
         .enumerate()
         .with_min_len(CHUNK)
         .for_each(|(i, a_i)| {
-            let q_i = q[i];
-            let mut a = Vec3A::ZERO;
+            let mut sum = Vec3A::ZERO;
             let (slots, g) = gradients.fluid(lists, i);
             for (&j, &g) in slots.iter().zip(g) {
-                a -= Vec3A::from(g) * (input.mass * (q_i + q[j as usize]));
+                sum += Vec3A::from(g) * q[j as usize];
             }
-            if q_i != 0.0 {
-                input.for_each_wall(gradients, i, input.x[i], |g, _| a -= g * q_i);
-            }
-            *a_i = a;
+            *a_i = -(q[i] * grad_sum[i] + input.mass * sum);
         });
 }
 
-/// $\frac{D\rho_i}{Dt} = \sum_j m_j (v_i - v_j) \cdot \nabla W_{ij} + \sum_b (v_i - v_b) \cdot g_b$
-/// (BK17 eq. 8). With `v` the pressure accelerations instead of velocities, it is the
-/// rate at which they change the density rate.
+/// The rate at which the pressure accelerations `a` change the density of particle `i`
+/// (the solids at rest): $\sum_j m_j (a_i - a_j) \cdot \nabla W_{ij} + \sum_b a_i \cdot g_b
+/// = a_i \cdot G_i - \sum_j m_j\,a_j \cdot \nabla W_{ij}$.
 #[inline]
-fn density_rate(
+fn pressure_density_rate(
     input: &DfsphInput,
     gradients: &PairGradients,
-    v: &[Vec3A],
+    grad_sum: &[Vec3A],
+    a: &[Vec3A],
     i: usize,
-    solids_move: bool,
 ) -> Real {
+    let mut sum = 0.0;
+    let (slots, g) = gradients.fluid(input.neighbours.chunks(), i);
+    for (&j, &g) in slots.iter().zip(g) {
+        sum += a[j as usize].dot(g.into());
+    }
+    a[i].dot(grad_sum[i]) - input.mass * sum
+}
+
+/// $\frac{D\rho_i}{Dt} = \sum_j m_j (v_i - v_j) \cdot \nabla W_{ij} + \sum_b (v_i - v_b) \cdot g_b$
+/// (BK17 eq. 8), with the solids' velocities $v_b$.
+#[inline]
+fn density_rate(input: &DfsphInput, gradients: &PairGradients, v: &[Vec3A], i: usize) -> Real {
     let v_i = v[i];
     let mut rate = 0.0;
     let (slots, g) = gradients.fluid(input.neighbours.chunks(), i);
     for (&j, &g) in slots.iter().zip(g) {
         rate += input.mass * (v_i - v[j as usize]).dot(g.into());
     }
-    if solids_move {
-        input.for_each_wall(gradients, i, input.x[i], |g, w| rate += (v_i - w).dot(g));
-    } else {
-        input.for_each_wall(gradients, i, input.x[i], |g, _| rate += v_i.dot(g));
-    }
+    input.for_each_wall(gradients, i, input.x[i], |g, w| rate += (v_i - w).dot(g));
     rate
 }
 
@@ -413,7 +425,7 @@ fn jacobi_solve(
     input: &DfsphInput,
     dt: Real,
     (tolerance, min_iterations, max_iterations): (Real, u32, u32),
-    gradients: &PairGradients,
+    (gradients, grad_sum): (&PairGradients, &[Vec3A]),
     excess: &[Real],
     q: &mut [Real],
     alpha: &[Real],
@@ -428,14 +440,15 @@ fn jacobi_solve(
     let dt2 = dt * dt;
     warm_start(excess, q, resolved);
     loop {
-        pressure_accelerations(input, gradients, q, accel);
+        pressure_accelerations(input, gradients, grad_sum, q, accel);
         let a: &[Vec3A] = accel;
         (&mut q[..], &mut residual[..])
             .into_par_iter()
             .enumerate()
             .with_min_len(CHUNK)
             .for_each(|(i, (q_i, res))| {
-                let predicted = excess[i] + dt2 * density_rate(input, gradients, a, i, false);
+                let predicted =
+                    excess[i] + dt2 * pressure_density_rate(input, gradients, grad_sum, a, i);
                 *res = if resolved(i) {
                     predicted.max(0.0) / rho_0
                 } else {
@@ -454,7 +467,7 @@ fn jacobi_solve(
             break;
         }
     }
-    pressure_accelerations(input, gradients, q, accel);
+    pressure_accelerations(input, gradients, grad_sum, q, accel);
     v.par_iter_mut()
         .zip(accel.par_iter())
         .with_min_len(CHUNK)
@@ -490,7 +503,7 @@ fn set_excess(
         .par_iter_mut()
         .enumerate()
         .with_min_len(CHUNK)
-        .for_each(|(i, e)| *e = f(i, density_rate(input, gradients, v, i, true)));
+        .for_each(|(i, e)| *e = f(i, density_rate(input, gradients, v, i)));
 }
 
 /// Divergence solve (BK17 algorithm 2): makes $D\rho/Dt \le 0$ up to the tolerance (the
@@ -566,13 +579,24 @@ fn solve(
         v_star,
         residual,
         gradients,
+        grad_sum,
     } = scratch;
     let (q, v) = match v {
         Some(v) => (pressure_rho2_v, v),
         None => (pressure_rho2, &mut v_star[..]),
     };
     jacobi_solve(
-        input, dt, limits, gradients, excess, q, alpha, accel, residual, v, resolved,
+        input,
+        dt,
+        limits,
+        (gradients, grad_sum),
+        excess,
+        q,
+        alpha,
+        accel,
+        residual,
+        v,
+        resolved,
     )
 }
 
@@ -669,7 +693,7 @@ mod tests {
             * a.to_cols_array().iter().map(|c| c * c).sum::<Real>().sqrt())
             as f64;
         for i in (0..input.x.len()).step_by(37) {
-            let rate = density_rate(&input, &scratch.gradients, &v, i, true) as f64;
+            let rate = density_rate(&input, &scratch.gradients, &v, i) as f64;
             let fd = (density_at(dt, i) - density_at(-dt, i)) / (2.0 * dt as f64);
             assert!(
                 (rate - fd).abs() <= 1e-3 * scale,
@@ -780,7 +804,7 @@ mod tests {
         let remaining = included
             .iter()
             .map(|&i| {
-                (dt * density_rate(&input, &scratch.gradients, &v, i, true)).max(0.0) as f64
+                (dt * density_rate(&input, &scratch.gradients, &v, i)).max(0.0) as f64
                     / input.rest_density as f64
             })
             .sum::<f64>()
