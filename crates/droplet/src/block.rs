@@ -155,24 +155,57 @@ impl CellBlock {
 
     /// As [`CellBlock::poly6_sum_and_neighbours`] for the cubic spline: returns
     /// $\sum_k f(r_k / h)$, the sum without its constant $8/(\pi h^3)$
-    /// ([`crate::kernel::CubicSpline`]).
+    /// ([`crate::kernel::CubicSpline`]). The spline needs $r$, a square root per pair, so
+    /// it is summed over the neighbours found, not over every candidate of the block (a
+    /// sixth of them are neighbours at h = 2 spacings).
     #[inline]
     pub fn cubic_sum_and_neighbours(&mut self, x_i: Vec3A, h: Real, out: &mut Vec<u32>) -> Real {
         use wide::f32x4;
-        let inv_h = f32x4::splat(1.0 / h);
-        let (one, two, six, half) = (
-            f32x4::splat(1.0),
-            f32x4::splat(2.0),
-            f32x4::splat(6.0),
-            f32x4::splat(0.5),
+        let inv_h = 1.0 / h;
+        let spline = |r2: f32x4| {
+            let q = r2.sqrt() * f32x4::splat(inv_h);
+            let a = (f32x4::splat(1.0) - q).fast_max(f32x4::ZERO);
+            let outer = f32x4::splat(2.0) * a * a * a;
+            let inner = f32x4::splat(6.0) * q * q * (q - f32x4::splat(1.0)) + f32x4::splat(1.0);
+            q.simd_le(f32x4::splat(0.5)).select(inner, outer)
+        };
+        if self.slots.len() > OFFSETS {
+            return self.sum_and_neighbours(x_i, h * h, out, spline);
+        }
+        let before = out.len();
+        self.sum_and_neighbours(x_i, h * h, out, |_| f32x4::ZERO);
+        let found = &self.scratch[..out.len() - before];
+        let (xi, yi, zi) = (
+            f32x4::splat(x_i.x),
+            f32x4::splat(x_i.y),
+            f32x4::splat(x_i.z),
         );
-        self.sum_and_neighbours(x_i, h * h, out, |r2| {
-            let q = r2.sqrt() * inv_h;
-            let a = (one - q).fast_max(f32x4::ZERO);
-            let outer = two * a * a * a;
-            let inner = six * q * q * (q - one) + one;
-            q.simd_le(half).select(inner, outer)
-        })
+        let (x, y, z) = (&self.x, &self.y, &self.z);
+        let lanes = |o: &[u16; LANES], c: &[Real]| {
+            f32x4::from(std::array::from_fn::<Real, LANES, _>(|l| {
+                c[usize::from(o[l])]
+            }))
+        };
+        let mut acc = f32x4::ZERO;
+        let whole = found.chunks_exact(LANES);
+        let rest = whole.remainder();
+        for o in whole {
+            let o: &[u16; LANES] = o.try_into().expect("chunks of LANES");
+            let (dx, dy, dz) = (xi - lanes(o, x), yi - lanes(o, y), zi - lanes(o, z));
+            acc += spline(dx * dx + dy * dy + dz * dz);
+        }
+        let mut sum = acc.reduce_add();
+        if !rest.is_empty() {
+            let r2: [Real; LANES] = std::array::from_fn(|l| {
+                rest.get(l).map_or(FAR, |&o| {
+                    let o = usize::from(o);
+                    let (dx, dy, dz) = (x_i.x - x[o], x_i.y - y[o], x_i.z - z[o]);
+                    dx * dx + dy * dy + dz * dz
+                })
+            });
+            sum += spline(f32x4::from(r2)).reduce_add();
+        }
+        sum
     }
 
     /// The shared body: `weight(r2)` per lane (zero beyond the support).
@@ -456,6 +489,32 @@ mod tests {
             grid.for_each_neighbour(&sorted, sorted[i], |j, _, _| reference.push(j as u32));
             reference.sort_unstable();
             assert_eq!(list, reference, "particle {i}");
+        }
+    }
+
+    #[test]
+    fn the_cubic_sum_is_the_spline_summed_over_the_neighbours_found() {
+        // Normal blocks (the sum over the compacted neighbours) and one too long for the
+        // fast compaction (the sum over every candidate), against the scalar spline.
+        for (seed, n, scale, h) in [(5, 3000, 1.0, 0.08), (7, 10_000, 0.05, 0.1)] {
+            let (grid, sorted) = sorted_points(seed, n, scale, h);
+            let kernel = crate::kernel::CubicSpline::new(h);
+            let mut block = CellBlock::default();
+            for i in (0..n).step_by(97) {
+                block.load(&grid, &sorted, grid.slot_bin(i));
+                let mut list = Vec::new();
+                let sum = block.cubic_sum_and_neighbours(sorted[i], h, &mut list);
+                let mut reference = 0.0f64;
+                grid.for_each_neighbour(&sorted, sorted[i], |_, _, r2| {
+                    reference += (kernel.value(r2.sqrt()) / kernel.normalisation()) as f64;
+                });
+                let count = list.len() as f64;
+                assert!(count > 0.0);
+                assert!(
+                    (sum as f64 - reference).abs() <= 1e-5 * count,
+                    "particle {i} of {n}: {sum} vs {reference}"
+                );
+            }
         }
     }
 }
