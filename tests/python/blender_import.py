@@ -1,5 +1,6 @@
-"""Optional, slow: brings a droplet mesh sequence into Blender with the `bpy` module
-(Blender 5.0 from PyPI) and checks what Blender sees.
+"""Optional, slow: brings a droplet mesh sequence, and a run's USD stage (particles and
+surface), into Blender with the `bpy` module (Blender 5.0 from PyPI) and checks what
+Blender sees.
 
 Usage: python tests/python/blender_import.py path/to/droplet
 Run by `DROPLET_TEST_BLENDER=1 scripts/test.sh` (downloads bpy, about 370 MB, into
@@ -52,6 +53,40 @@ def check_mesh(obj, vertices, faces, what):
     return volume
 
 
+def usd_counts(path, attribute):
+    """The number of values of `attribute`'s time sample in a droplet clip layer."""
+    text = path.read_text()
+    line = text.split(f"{attribute}.timeSamples = {{\n", 1)[1].splitlines()[0]
+    values = line.split(":", 1)[1].strip().rstrip(",")
+    return 0 if values == "[]" else values.count(",") + 1
+
+
+def check_usd(droplet, tmp):
+    """`run --format usd --mesh --mesh-format usd`: frames.usda imports as an animated point
+    cloud and an animated mesh, with the counts of the clip layers at each frame."""
+    out = tmp / "usd"
+    run(droplet, "run", tmp / "scene.toml", "--steps", "100", "--every", "50", "--format", "usd",
+        "--mesh", "--mesh-format", "usd", "--out", out)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.wm.usd_import(filepath=str(out / "frames.usda"))
+    objects = {o.name: o for o in bpy.data.objects}
+    points = next(o for o in objects.values() if o.type == "POINTCLOUD")
+    surface = next(o for o in objects.values() if o.type == "MESH")
+    scene = bpy.context.scene
+    for frame in range(3):
+        scene.frame_set(frame)
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        cloud = points.evaluated_get(depsgraph).data
+        n = usd_counts(out / f"frame.{frame:06d}.usda", "widths")
+        assert len(cloud.points) == n, (frame, len(cloud.points), n)
+        assert "density" in cloud.attributes and "pressure" in cloud.attributes, \
+            list(cloud.attributes.keys())
+        mesh = surface.evaluated_get(depsgraph).data
+        faces = usd_counts(out / f"mesh.{frame:06d}.usda", "faceVertexCounts")
+        assert len(mesh.polygons) == faces, (frame, len(mesh.polygons), faces)
+    return len(cloud.points)
+
+
 def main():
     droplet = Path(sys.argv[1]).resolve()
     with tempfile.TemporaryDirectory() as tmp:
@@ -94,8 +129,11 @@ def main():
         bpy.ops.wm.save_as_mainfile(filepath=str(blend))
         bpy.ops.wm.open_mainfile(filepath=str(blend))
         assert sum(o.name.startswith("droplet mesh_") for o in bpy.data.objects) == 3
+
+        particles = check_usd(droplet, tmp)
     print(f"blender_import: Blender {bpy.app.version_string} imported 3 PLY and 3 OBJ meshes "
-          f"(closed, manifold, volumes {', '.join(f'{v:.4f}' for v in volumes)} m^3)")
+          f"(closed, manifold, volumes {', '.join(f'{v:.4f}' for v in volumes)} m^3) and a "
+          f"run's USD stage ({particles} points and the surface at each of 3 frames)")
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ from pathlib import Path
 import plyfile
 import vtk
 from common import run, water_block_scene
+from formats import check_formats
 
 SCENE = water_block_scene()
 
@@ -76,7 +77,12 @@ def main():
             assert edges.GetOutput().GetNumberOfCells() == 0, (fmt, "open or non-manifold edges")
         mesh_ply = plyfile.PlyData.read(str(mesh_dir / "ply" / "mesh_000002.ply"))
         assert mesh_ply["face"].count > 100
-    print("readback: PLY, VTK (.vtp, .pvd) and mesh files read back with vtk and plyfile")
+
+        # USD (usd-core) and BGEO (bgeo.py): every value equal to the PLY frame's.
+        check_formats(droplet, scene, tmp, ply_dir, ["--steps", "40", "--every", "20"],
+                      spacing=0.03, seconds_per_frame=20 * 4e-4)
+    print("readback: PLY, VTK (.vtp, .pvd) and mesh files read back with vtk and plyfile; "
+          "the USD stage, its clips and meshes with usd-core; BGEO with tests/python/bgeo.py")
 
 
 if __name__ == "__main__":

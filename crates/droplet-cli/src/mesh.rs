@@ -20,6 +20,10 @@ pub enum MeshFileFormat {
     Obj,
     /// VTK XML PolyData (`mesh_000012.vtp`) plus `meshes.pvd` for ParaView.
     Vtk,
+    /// USD text layers (`mesh.000012.usda`, one per frame) played by a stage of value
+    /// clips (`meshes.usda`, or with `run --format usd` the run's `frames.usda`): usdview,
+    /// Blender, Houdini Solaris.
+    Usd,
 }
 
 impl From<MeshFileFormat> for MeshFormat {
@@ -28,6 +32,7 @@ impl From<MeshFileFormat> for MeshFormat {
             MeshFileFormat::Ply => MeshFormat::Ply,
             MeshFileFormat::Obj => MeshFormat::Obj,
             MeshFileFormat::Vtk => MeshFormat::Vtk,
+            MeshFileFormat::Usd => MeshFormat::Usd,
         }
     }
 }
@@ -100,13 +105,15 @@ pub struct MeshArgs {
 }
 
 /// Reconstructs the surface of one frame's `positions` and writes it atomically to
-/// `path`. An empty frame (or one too sparse to reach the iso level) writes an empty mesh
-/// and returns it; the caller decides whether to warn ([`Mesh::is_empty`]).
+/// `path` (USD: a value clip at `time_code`). An empty frame (or one too sparse to reach
+/// the iso level) writes an empty mesh and returns it; the caller decides whether to warn
+/// ([`Mesh::is_empty`]).
 pub fn mesh_frame(
     positions: &[[f32; 3]],
     params: &MeshParams,
     path: &Path,
     format: MeshFileFormat,
+    time_code: f64,
 ) -> anyhow::Result<Mesh> {
     let mesh = droplet_mesh::reconstruct(positions, params).with_context(|| {
         format!(
@@ -115,20 +122,51 @@ pub fn mesh_frame(
             path.display()
         )
     })?;
-    droplet_mesh::save(&mesh, path, format.into())
-        .with_context(|| format!("writing {}", path.display()))?;
+    match format {
+        MeshFileFormat::Usd => droplet_mesh::save_usd_sample(&mesh, path, time_code),
+        _ => droplet_mesh::save(&mesh, path, format.into()),
+    }
+    .with_context(|| format!("writing {}", path.display()))?;
     Ok(mesh)
 }
 
-/// The mesh file name for a frame file name: `frame_000012.ply` -> `mesh_000012.ply`,
-/// anything else `NAME.ply` -> `mesh_NAME.ply` (with the format's extension).
+/// The mesh file name for a frame file name: `frame_000012.ply` (or `frame.000012.usda`,
+/// `frame_000012.bgeo.gz`) -> `mesh_000012.ply`, anything else `NAME.ply` ->
+/// `mesh_NAME.ply` (with the format's extension). USD meshes are `mesh.000012.usda`
+/// (the number after a dot, as USD's clip templates want it).
 pub fn mesh_name(frame: &Path, format: MeshFileFormat) -> String {
-    let stem = frame
-        .file_stem()
+    let name = frame
+        .file_name()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "frame".into());
-    let base = stem.strip_prefix("frame_").unwrap_or(&stem);
-    format!("mesh_{base}.{}", MeshFormat::from(format).extension())
+    let stem = [".bgeo.gz", ".ply", ".vtp", ".usda", ".obj"]
+        .iter()
+        .find_map(|ext| name.strip_suffix(ext))
+        .map(str::to_string)
+        .or_else(|| frame.file_stem().map(|s| s.to_string_lossy().into_owned()))
+        .unwrap_or(name.clone());
+    let base = stem
+        .strip_prefix("frame_")
+        .or_else(|| stem.strip_prefix("frame."))
+        .unwrap_or(&stem);
+    let separator = if format == MeshFileFormat::Usd {
+        '.'
+    } else {
+        '_'
+    };
+    format!(
+        "mesh{separator}{base}.{}",
+        MeshFormat::from(format).extension()
+    )
+}
+
+/// The frame number in a frame file name (`frame_000012.ply` -> 12), if it has one.
+pub fn frame_number(frame: &Path) -> Option<u64> {
+    let name = mesh_name(frame, MeshFileFormat::Ply);
+    name.strip_prefix("mesh_")?
+        .strip_suffix(".ply")?
+        .parse()
+        .ok()
 }
 
 /// The simulated time in a droplet PLY header (`comment droplet step S time T`), if any.
@@ -147,6 +185,17 @@ fn frame_time(path: &Path) -> Option<f64> {
 
 /// The particle positions of a frame file: VTK PolyData for `.vtp`, PLY otherwise.
 fn read_frame(path: &Path) -> std::io::Result<Vec<[f32; 3]>> {
+    use droplet::scene::OutputFormat;
+    if let Ok(format @ (OutputFormat::Usd | OutputFormat::Bgeo)) = OutputFormat::from_path(path) {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!(
+                "droplet mesh reads PLY and VTK (.vtp) frames, not {format:?}; mesh while \
+                 running instead (`droplet run --format {} --mesh`)",
+                format!("{format:?}").to_lowercase()
+            ),
+        ));
+    }
     if path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("vtp"))
@@ -157,11 +206,60 @@ fn read_frame(path: &Path) -> std::io::Result<Vec<[f32; 3]>> {
     }
 }
 
+/// Writes `meshes.usda` (and its manifest) in `dir`: the meshes `collection` (simulated
+/// time, file name) as value clips at `time_codes`, played at the rate of the frames'
+/// simulated times (30 per second when they have none).
+fn save_mesh_stage(
+    dir: &Path,
+    collection: &[(f64, String)],
+    time_codes: &[f64],
+) -> anyhow::Result<()> {
+    use droplet::io::usd;
+    let (first, last) = (time_codes[0], time_codes[time_codes.len() - 1]);
+    let seconds = collection[collection.len() - 1].0 - collection[0].0;
+    let rate = if last > first && seconds > 0.0 {
+        (last - first) / seconds
+    } else {
+        30.0
+    };
+    let clips = time_codes
+        .iter()
+        .zip(collection)
+        .map(|(&t, (_, name))| (t, name.clone()))
+        .collect();
+    let stage = usd::Stage {
+        doc: "droplet mesh: surface meshes as value clips".into(),
+        time_codes_per_second: rate,
+        time_codes: (first, last),
+        prims: vec![usd::ClipSet {
+            kind: usd::PrimKind::Surface,
+            clips: usd::Clips::List(clips),
+            manifest: "meshes.manifest.usda".into(),
+        }],
+    };
+    let manifest = dir.join("meshes.manifest.usda");
+    usd::save_manifest(&manifest, usd::PrimKind::Surface)
+        .with_context(|| format!("writing {}", manifest.display()))?;
+    let path = dir.join("meshes.usda");
+    usd::save_stage(&path, &stage).with_context(|| format!("writing {}", path.display()))
+}
+
 /// Runs `droplet mesh`.
 pub fn mesh(args: MeshArgs) -> anyhow::Result<()> {
     let params = args.params.params()?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
+    // USD meshes are value clips at the frames' numbers (their index where a name has
+    // none, or where numbers repeat).
+    let mut time_codes: Vec<f64> = args
+        .frames
+        .iter()
+        .map(|f| frame_number(f).map(|k| k as f64))
+        .collect::<Option<Vec<f64>>>()
+        .unwrap_or_default();
+    if time_codes.is_empty() || time_codes.windows(2).any(|w| w[1] <= w[0]) {
+        time_codes = (0..args.frames.len()).map(|i| i as f64).collect();
+    }
     let mut names = std::collections::HashSet::new();
     for frame in &args.frames {
         if !names.insert(mesh_name(frame, args.format)) {
@@ -205,7 +303,7 @@ pub fn mesh(args: MeshArgs) -> anyhow::Result<()> {
                 let positions = read_frame(frame)
                     .with_context(|| format!("reading particle frame {}", frame.display()))?;
                 let frame_started = Instant::now();
-                let mesh = mesh_frame(&positions, &params, &path, args.format)?;
+                let mesh = mesh_frame(&positions, &params, &path, args.format, time_codes[index])?;
                 if mesh.is_empty() {
                     say(&format!(
                         "warning: {} ({} particles) gives an empty surface; wrote an empty mesh {}",
@@ -237,6 +335,9 @@ pub fn mesh(args: MeshArgs) -> anyhow::Result<()> {
         let pvd = args.out.join("meshes.pvd");
         droplet::io::vtk::save_collection(&pvd, &collection)
             .with_context(|| format!("writing {}", pvd.display()))?;
+    }
+    if args.format == MeshFileFormat::Usd {
+        save_mesh_stage(&args.out, &collection, &time_codes)?;
     }
     if let Some(bar) = &bar {
         bar.finish_and_clear();

@@ -27,13 +27,16 @@ pub struct RunArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Replace the outputs of an earlier run in the output directory: before starting,
-    /// remove its droplet outputs (frame_*.ply, frame_*.vtp, frames.pvd, mesh_*.ply|obj|vtp,
-    /// meshes.pvd, summary.json) and the `.NAME.tmp` files a killed run left behind.
+    /// remove its droplet outputs (frame_*.ply|vtp|bgeo.gz, frame.*.usda, frames.pvd,
+    /// frames.usda, mesh_*.ply|obj|vtp, mesh.*.usda, meshes.pvd, meshes.usda, the USD
+    /// manifests, summary.json) and the `.NAME.tmp` files a killed run left behind.
     /// Nothing else in the directory is touched. Without it, a run into a directory that
     /// holds such outputs stops with an error.
     #[arg(long)]
     pub overwrite: bool,
-    /// Frame format (default: the scene's `output.format`, `ply`).
+    /// Frame format (default: the scene's `output.format`, `ply`). `usd` writes one layer
+    /// per frame and the stage `frames.usda` that plays them all (open that one); with
+    /// `--mesh --mesh-format usd` the stage holds the surface too.
     #[arg(long, value_enum)]
     pub format: Option<OutputFormat>,
     /// Write a frame every K steps (default: from the scene's `output.frames_per_second`).
@@ -103,10 +106,12 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     run_scene(&scene, &args)
 }
 
+/// Frame `index`'s file name: `frame_000012.ply` (`.vtp`, `.bgeo.gz`), or
+/// `frame.000012.usda` (USD's clip templates want the number after a dot).
 fn frame_name(index: u64, format: OutputFormat) -> String {
     match format {
-        OutputFormat::Ply => format!("frame_{index:06}.ply"),
-        OutputFormat::Vtk => format!("frame_{index:06}.vtp"),
+        OutputFormat::Usd => format!("frame.{index:06}.usda"),
+        _ => format!("frame_{index:06}.{}", format.extension()),
     }
 }
 
@@ -119,26 +124,89 @@ fn write_frame(
     let name = frame_name(index, format);
     let path = dir.join(&name);
     let frame = sim.frame();
+    let meta = io::FrameMeta::of(sim.params());
     match format {
-        OutputFormat::Ply => io::ply::save_frame(&path, &frame),
-        OutputFormat::Vtk => io::vtk::save_frame(&path, &frame),
+        // A value clip of frames.usda: its values are time samples at the frame's number.
+        OutputFormat::Usd => io::usd::save_points(
+            &path,
+            &frame,
+            meta.particle_spacing,
+            io::usd::Timing::Sample(index as f64),
+        ),
+        _ => io::save_frame_as(&path, &frame, format, &meta),
     }
     .with_context(|| format!("writing {}", path.display()))?;
     Ok(name)
 }
 
+/// The files that tie a run's frames together, each rewritten after every frame.
+const COLLECTIONS: [&str; 7] = [
+    "frames.pvd",
+    "meshes.pvd",
+    "frames.usda",
+    "meshes.usda",
+    "frames.manifest.usda",
+    "meshes.manifest.usda",
+    "summary.json",
+];
+
 /// Which droplet output a file named `name` is: "frame", "mesh", or the name itself for
-/// `frames.pvd`, `meshes.pvd` and `summary.json`; `None` for anything else.
+/// the [`COLLECTIONS`] and `summary.json`; `None` for anything else.
 fn output_kind(name: &str) -> Option<&str> {
     let ext = |exts: &[&str]| exts.iter().any(|e| name.ends_with(e));
-    if name.starts_with("frame_") && ext(&[".ply", ".vtp"]) {
+    if (name.starts_with("frame_") && ext(&[".ply", ".vtp", ".bgeo.gz"]))
+        || (name.starts_with("frame.") && ext(&[".usda"]))
+    {
         Some("frame")
-    } else if name.starts_with("mesh_") && ext(&[".ply", ".obj", ".vtp"]) {
+    } else if (name.starts_with("mesh_") && ext(&[".ply", ".obj", ".vtp"]))
+        || (name.starts_with("mesh.") && ext(&[".usda"]))
+    {
         Some("mesh")
-    } else if ["frames.pvd", "meshes.pvd", "summary.json"].contains(&name) {
+    } else if COLLECTIONS.contains(&name) {
         Some(name)
     } else {
         None
+    }
+}
+
+/// The USD stage of a run whose last frame is `last`: the particles' clips
+/// (`frame.######.usda`) if `particles`, the surface's (`mesh.######.usda`) if `surface`.
+fn usd_stage(
+    last: u64,
+    time_codes_per_second: f64,
+    particles: bool,
+    surface: bool,
+) -> io::usd::Stage {
+    use io::usd::{ClipSet, Clips, PrimKind};
+    let set = |kind, pattern: &str, manifest: &str| ClipSet {
+        kind,
+        clips: Clips::Template {
+            pattern: pattern.into(),
+            start: 0,
+            end: last,
+        },
+        manifest: manifest.into(),
+    };
+    let mut prims = Vec::new();
+    if particles {
+        prims.push(set(
+            PrimKind::Particles,
+            "frame.######.usda",
+            "frames.manifest.usda",
+        ));
+    }
+    if surface {
+        prims.push(set(
+            PrimKind::Surface,
+            "mesh.######.usda",
+            "meshes.manifest.usda",
+        ));
+    }
+    io::usd::Stage {
+        doc: format!("droplet run: {} frames as value clips", last + 1),
+        time_codes_per_second,
+        time_codes: (0.0, last as f64),
+        prims,
     }
 }
 
@@ -192,7 +260,7 @@ impl EarlierOutputs {
                 n => parts.push(format!("{n} {kind} files")),
             }
         }
-        for name in ["frames.pvd", "meshes.pvd", "summary.json"] {
+        for name in COLLECTIONS {
             if count(name) > 0 {
                 parts.push(name.to_string());
             }
@@ -334,6 +402,14 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
     let mut progress = Progress::new(total, &label);
     let mut frames = 0u64;
     let mut pvd = Vec::new();
+    // The USD stage: frames.usda for USD frames (with the surface if meshes are USD too),
+    // meshes.usda for USD meshes of other frames; played at the frames' rate.
+    let usd_particles = format == OutputFormat::Usd;
+    let usd_surface = mesh_params.is_some() && args.mesh_format == crate::mesh::MeshFileFormat::Usd;
+    let time_codes_per_second = match frame_interval {
+        Some(interval) => 1.0 / interval,
+        None => 1.0 / (every as f64 * dt),
+    };
     let mut save = |sim: &dyn Backend, frames: &mut u64| -> anyhow::Result<()> {
         if !args.no_frames {
             let name = write_frame(&dir, *frames, format, sim)?;
@@ -343,12 +419,45 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
                 let positions = sim.frame().positions;
                 let pool = mesh_pool.as_ref().expect("built with the mesh parameters");
                 pool.install(|| {
-                    crate::mesh::mesh_frame(&positions, params, &mesh_path, args.mesh_format)
+                    let time_code = *frames as f64;
+                    crate::mesh::mesh_frame(
+                        &positions,
+                        params,
+                        &mesh_path,
+                        args.mesh_format,
+                        time_code,
+                    )
                 })?;
             }
             pvd.push((sim.time(), name));
             if format == OutputFormat::Vtk {
                 io::vtk::save_collection(&dir.join("frames.pvd"), &pvd)?;
+            }
+            if usd_particles || usd_surface {
+                let save = |name: &str, write: &dyn Fn(&Path) -> std::io::Result<()>| {
+                    let path = dir.join(name);
+                    write(&path).with_context(|| format!("writing {}", path.display()))
+                };
+                if *frames == 0 {
+                    use io::usd::{PrimKind, save_manifest};
+                    if usd_particles {
+                        save("frames.manifest.usda", &|p| {
+                            save_manifest(p, PrimKind::Particles)
+                        })?;
+                    }
+                    if usd_surface {
+                        save("meshes.manifest.usda", &|p| {
+                            save_manifest(p, PrimKind::Surface)
+                        })?;
+                    }
+                }
+                let stage = usd_stage(*frames, time_codes_per_second, usd_particles, usd_surface);
+                let name = if usd_particles {
+                    "frames.usda"
+                } else {
+                    "meshes.usda"
+                };
+                save(name, &|p| io::usd::save_stage(p, &stage))?;
             }
             *frames += 1;
         }

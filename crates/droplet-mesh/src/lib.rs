@@ -25,7 +25,7 @@ pub mod write;
 
 pub use quality::{MeshQuality, quality};
 pub use radius::estimate_particle_radius;
-pub use write::{MeshFormat, save, write_obj, write_ply, write_vtk};
+pub use write::{MeshFormat, save, save_usd_sample, write_obj, write_ply, write_usd, write_vtk};
 
 use rayon::prelude::*;
 use splashsurf_lib::nalgebra::Vector3;

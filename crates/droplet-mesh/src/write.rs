@@ -1,5 +1,6 @@
-//! Mesh writers: binary little-endian PLY, Wavefront OBJ and VTK XML PolyData (`.vtp`).
-//! [`save`] writes any of them atomically (temporary file, then rename).
+//! Mesh writers: binary little-endian PLY, Wavefront OBJ, VTK XML PolyData (`.vtp`) and
+//! USD text (`.usda`, a `UsdGeomMesh`; `droplet::io::usd`). [`save`] writes any of them
+//! atomically (temporary file, then rename); [`save_usd_sample`] writes a USD value clip.
 
 use crate::{Mesh, MeshError};
 use std::io::Write;
@@ -19,6 +20,9 @@ pub enum MeshFormat {
     Obj,
     /// VTK XML PolyData (`.vtp`), point data `normals`. ParaView, with a `.pvd` series.
     Vtk,
+    /// USD text (`.usda`): `/Fluid/Surface`, a Mesh with vertex normals. usdview, Blender,
+    /// Houdini Solaris, with a stage of value clips for a series.
+    Usd,
 }
 
 impl MeshFormat {
@@ -28,6 +32,7 @@ impl MeshFormat {
             MeshFormat::Ply => "ply",
             MeshFormat::Obj => "obj",
             MeshFormat::Vtk => "vtp",
+            MeshFormat::Usd => "usda",
         }
     }
 }
@@ -129,6 +134,29 @@ pub fn write_vtk(out: &mut dyn Write, mesh: &Mesh) -> std::io::Result<()> {
     to_vtk(mesh).write_xml(out).map_err(std::io::Error::other)
 }
 
+/// The USD writer's view of `mesh`.
+fn usd_data(mesh: &Mesh) -> droplet::io::usd::MeshData<'_> {
+    droplet::io::usd::MeshData {
+        vertices: &mesh.vertices,
+        normals: &mesh.normals,
+        triangles: &mesh.triangles,
+    }
+}
+
+/// Writes `mesh` as a USD text layer with default values (a file read on its own).
+pub fn write_usd(out: &mut dyn Write, mesh: &Mesh) -> std::io::Result<()> {
+    let text = droplet::io::usd::mesh_layer(&usd_data(mesh), droplet::io::usd::Timing::Static);
+    out.write_all(text.as_bytes())
+}
+
+/// Writes `mesh` to `path` atomically as a USD value clip: its values are time samples
+/// at `time_code` (see `droplet::io::usd` for the stage that plays such clips).
+pub fn save_usd_sample(mesh: &Mesh, path: &Path, time_code: f64) -> Result<(), MeshError> {
+    let timing = droplet::io::usd::Timing::Sample(time_code);
+    droplet::io::usd::save_mesh(path, &usd_data(mesh), timing)?;
+    Ok(())
+}
+
 /// Writes `mesh` to `path` in `format`, atomically (temporary file in the same
 /// directory, synced, renamed over `path`).
 pub fn save(mesh: &Mesh, path: &Path, format: MeshFormat) -> Result<(), MeshError> {
@@ -136,6 +164,7 @@ pub fn save(mesh: &Mesh, path: &Path, format: MeshFormat) -> Result<(), MeshErro
         MeshFormat::Ply => write_ply(w, mesh),
         MeshFormat::Obj => write_obj(w, mesh),
         MeshFormat::Vtk => write_vtk(w, mesh),
+        MeshFormat::Usd => write_usd(w, mesh),
     })?;
     Ok(())
 }

@@ -1,9 +1,80 @@
-//! Frame writers: binary PLY and VTK XML PolyData, each written atomically.
+//! Frame writers, each written atomically: binary PLY ([`ply`]), VTK XML PolyData
+//! ([`vtk`]), USD text layers and stages ([`usd`]) and Houdini's classic BGEO ([`bgeo`]).
+//! [`save_frame`] writes one frame in the format its file name asks for; sequences (the
+//! `.pvd` collection, the USD stage of value clips) are written by the front end that
+//! writes the frames (`droplet run`).
+pub mod bgeo;
 pub mod ply;
+pub mod usd;
 pub mod vtk;
 
+use crate::Real;
+use crate::scene::{OutputFormat, UnknownFormat};
+use crate::simulation::{Frame, Params};
 use std::io::Write;
 use std::path::Path;
+
+/// What a frame file records beyond the [`Frame`] itself.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameMeta {
+    /// Distance between particles (m): the points' `widths` in USD.
+    pub particle_spacing: Real,
+}
+
+impl FrameMeta {
+    /// The meta data of a simulation with these parameters.
+    pub fn of(params: &Params) -> Self {
+        Self {
+            particle_spacing: params.particle_spacing,
+        }
+    }
+}
+
+/// Why [`save_frame`] wrote nothing.
+#[derive(Debug, thiserror::Error)]
+pub enum SaveError {
+    /// The file name names no format.
+    #[error(transparent)]
+    UnknownFormat(#[from] UnknownFormat),
+    /// Writing failed (the file is left as it was).
+    #[error("writing {path}: {source}")]
+    Io {
+        /// The path as given.
+        path: String,
+        /// What failed.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Writes one frame to `path` atomically, in the format its extension names
+/// ([`OutputFormat::from_path`]: `.ply`, `.vtp`, `.usda`, `.bgeo.gz`), and returns that
+/// format. A `.usda` frame holds default values (no time samples), a `.vtp` no `.pvd`.
+pub fn save_frame(path: &Path, frame: &Frame, meta: &FrameMeta) -> Result<OutputFormat, SaveError> {
+    let format = OutputFormat::from_path(path)?;
+    save_frame_as(path, frame, format, meta).map_err(|source| SaveError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    Ok(format)
+}
+
+/// Writes one frame to `path` atomically in `format`, whatever the path's extension.
+pub fn save_frame_as(
+    path: &Path,
+    frame: &Frame,
+    format: OutputFormat,
+    meta: &FrameMeta,
+) -> std::io::Result<()> {
+    match format {
+        OutputFormat::Ply => ply::save_frame(path, frame),
+        OutputFormat::Vtk => vtk::save_frame(path, frame),
+        OutputFormat::Usd => {
+            usd::save_points(path, frame, meta.particle_spacing, usd::Timing::Static)
+        }
+        OutputFormat::Bgeo => bgeo::save_frame(path, frame),
+    }
+}
 
 /// A frame file that is not what a reader expects (the reason, without the path).
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -63,4 +134,44 @@ pub fn write_atomically(
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn save_frame_picks_the_writer_from_the_extension() {
+        let dir = tempfile::tempdir().unwrap();
+        let frame = Frame {
+            step: 1,
+            time: 0.5,
+            positions: vec![[0.0, 1.0, 2.0]; 3],
+            velocities: vec![[0.5; 3]; 3],
+            densities: vec![1000.0; 3],
+            pressures: vec![3.0; 3],
+        };
+        let meta = FrameMeta {
+            particle_spacing: 0.02,
+        };
+        for (name, format, start) in [
+            ("a.ply", OutputFormat::Ply, &b"ply\n"[..]),
+            ("a.vtp", OutputFormat::Vtk, b"<VTKFile"),
+            ("a.usda", OutputFormat::Usd, b"#usda 1.0\n"),
+            ("a.bgeo.gz", OutputFormat::Bgeo, &[0x1f, 0x8b]),
+        ] {
+            let path = dir.path().join(name);
+            assert_eq!(save_frame(&path, &frame, &meta).unwrap(), format);
+            let bytes = std::fs::read(&path).unwrap();
+            assert!(bytes.starts_with(start), "{name}");
+        }
+        let bad = dir.path().join("a.csv");
+        let err = save_frame(&bad, &frame, &meta).unwrap_err();
+        assert!(matches!(err, SaveError::UnknownFormat(_)), "{err}");
+        assert!(err.to_string().contains(".bgeo.gz"), "{err}");
+        assert!(!bad.exists());
+        let missing = dir.path().join("no/such/dir/a.ply");
+        let err = save_frame(&missing, &frame, &meta).unwrap_err();
+        assert!(err.to_string().starts_with("writing "), "{err}");
+    }
 }

@@ -203,6 +203,8 @@ impl Default for GravitySection {
 
 /// Frame file formats of `droplet run` (`output.format`, and its `--format`: with the
 /// `clap` feature this is a `clap::ValueEnum`, whose help the variants' docs are).
+/// [`OutputFormat::from_path`] picks one from a file name, for writers of single frames
+/// (`droplet::io::save_frame`).
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
@@ -211,13 +213,70 @@ pub enum OutputFormat {
     Ply,
     /// VTK XML PolyData (`frame_000000.vtp`) plus `frames.pvd` for ParaView.
     Vtk,
+    /// USD text layers (`frame.000000.usda`, one per frame) plus the stage `frames.usda`
+    /// that plays them as value clips: UsdGeomPoints with velocities, widths and density
+    /// and pressure primvars (usdview, Blender, Houdini Solaris, Omniverse).
+    Usd,
+    /// Houdini's classic binary geometry, gzip-compressed (`frame_000000.bgeo.gz`, the
+    /// layout partio writes): point attributes v, density, pressure, id.
+    Bgeo,
+}
+
+impl OutputFormat {
+    /// Every format, in the order their extensions are listed.
+    pub const ALL: [OutputFormat; 4] = [
+        OutputFormat::Ply,
+        OutputFormat::Vtk,
+        OutputFormat::Usd,
+        OutputFormat::Bgeo,
+    ];
+
+    /// The file name extension of one frame, without the leading dot: `ply`, `vtp`,
+    /// `usda`, `bgeo.gz`.
+    pub fn extension(self) -> &'static str {
+        match self {
+            OutputFormat::Ply => "ply",
+            OutputFormat::Vtk => "vtp",
+            OutputFormat::Usd => "usda",
+            OutputFormat::Bgeo => "bgeo.gz",
+        }
+    }
+
+    /// The format a frame file name asks for, by its extension (case-insensitive):
+    /// `.ply`, `.vtp`, `.usda` or `.bgeo.gz`. Anything else is an error that lists them.
+    pub fn from_path(path: &std::path::Path) -> Result<Self, UnknownFormat> {
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().to_ascii_lowercase())
+            .unwrap_or_default();
+        Self::ALL
+            .into_iter()
+            .find(|f| {
+                name.strip_suffix(f.extension())
+                    .is_some_and(|stem| stem.len() > 1 && stem.ends_with('.'))
+            })
+            .ok_or_else(|| UnknownFormat {
+                path: path.display().to_string(),
+            })
+    }
+}
+
+/// A frame file name whose extension names no [`OutputFormat`].
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "cannot tell the frame format of {path}: the file name must end in .ply, .vtp (VTK), \
+     .usda (USD) or .bgeo.gz (Houdini)"
+)]
+pub struct UnknownFormat {
+    /// The path as given.
+    pub path: String,
 }
 
 /// `output` table.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputSection {
-    /// `ply` (default) or `vtk`.
+    /// `ply` (default), `vtk`, `usd` or `bgeo`.
     pub format: OutputFormat,
     /// Frames per simulated second. Default 30.
     pub frames_per_second: Real,
@@ -430,4 +489,56 @@ pub struct SceneFile {
     pub obstacle: Vec<ObstacleBlock>,
     /// Fluid blocks (at least one).
     pub fluid: Vec<FluidBlock>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{OutputFormat, UnknownFormat};
+    use std::path::Path;
+
+    #[test]
+    fn output_format_from_path_reads_the_extension() {
+        for (name, format) in [
+            ("frame_000001.ply", OutputFormat::Ply),
+            ("out/FRAME.PLY", OutputFormat::Ply),
+            ("a.vtp", OutputFormat::Vtk),
+            ("/tmp/x/frame.000003.usda", OutputFormat::Usd),
+            ("splash.bgeo.gz", OutputFormat::Bgeo),
+            ("splash.BGEO.GZ", OutputFormat::Bgeo),
+        ] {
+            assert_eq!(
+                OutputFormat::from_path(Path::new(name)),
+                Ok(format),
+                "{name}"
+            );
+        }
+        for f in OutputFormat::ALL {
+            let name = format!("frame.{}", f.extension());
+            assert_eq!(OutputFormat::from_path(Path::new(&name)), Ok(f));
+        }
+    }
+
+    #[test]
+    fn output_format_from_path_lists_the_valid_extensions() {
+        for name in [
+            "frame.txt",
+            "frame.gz",
+            "frame.usd",
+            "frame",
+            ".ply",
+            "ply",
+            "a.bgeo",
+        ] {
+            let err = OutputFormat::from_path(Path::new(name)).unwrap_err();
+            assert_eq!(err, UnknownFormat { path: name.into() });
+            let message = err.to_string();
+            assert!(message.contains(name), "{message}");
+            for f in OutputFormat::ALL {
+                assert!(
+                    message.contains(&format!(".{}", f.extension())),
+                    "{message}"
+                );
+            }
+        }
+    }
 }
