@@ -10,6 +10,13 @@ if [ "${1:-}" = "--long" ]; then
   export DROPLET_LONG_STEPS=100000 DROPLET_SOAK_SECONDS=60 DROPLET_FUZZ_CASES=20000
 fi
 
+echo "== the viewer page (droplet embeds viewer/dist when it is compiled: build the page first)"
+npm --prefix viewer ci --no-audit --no-fund
+npm --prefix viewer run build
+# The tests of `droplet view` (crates/droplet-cli/tests/view.rs) then insist on the real
+# page, and viewer/test.sh need not build it again.
+export DROPLET_REQUIRE_PAGE=1 DROPLET_VIEWER_BUILT=1
+
 echo "== format and lints"
 python3 scripts/module_cycles.py > /dev/null
 cargo fmt --all -- --check
@@ -18,7 +25,7 @@ cargo clippy --release --workspace --all-targets -- -D warnings
 echo "== Rust tests (release: the physics tests run small scenes for real)"
 cargo test --release --workspace
 
-echo "== outputs read back with the readers of ParaView and Blender users (Python vtk, plyfile)"
+echo "== outputs read back with the readers of ParaView, Blender and Houdini users (Python vtk, plyfile, usd-core, a BGEO reader)"
 if [ ! -x target/pyenv/bin/python ]; then
   python3 -m venv target/pyenv
 fi

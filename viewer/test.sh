@@ -18,13 +18,14 @@ if [ ! -x /usr/bin/chromium ]; then
 fi
 
 cd "$here"
-# (b) dependencies exactly as locked
-step "npm ci"
-npm ci --no-audit --no-fund
-
-# (c) the page
-step "npm run build"
-npm run build
+# (b) dependencies exactly as locked, (c) the page; scripts/test.sh did both already
+# (DROPLET_VIEWER_BUILT=1) so that droplet embeds the page.
+if [ "${DROPLET_VIEWER_BUILT:-0}" != "1" ]; then
+  step "npm ci"
+  npm ci --no-audit --no-fund
+  step "npm run build"
+  npm run build
+fi
 
 # (d) unit tests (the reader against the Rust writer's golden frames)
 step "npm test (vitest)"

@@ -23,17 +23,19 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Run a scene and write particle frames (PLY or VTK) and a summary.json.
+    /// Run a scene and write particle frames (PLY, VTK, USD or Houdini BGEO) and a
+    /// summary.json.
     Run(run::RunArgs),
     /// Reconstruct a triangle surface (marching cubes on the SPH level set) from particle
-    /// frames; writes PLY, OBJ or VTK meshes.
+    /// frames; writes PLY, OBJ, VTK or USD meshes.
     Mesh(mesh::MeshArgs),
     /// Validation cases against reference data (hydrostatic column, dam break vs Martin &
     /// Moyce, zero-gravity blob, oscillating drop vs Rayleigh), for each pressure solver; writes
     /// a Markdown report with PNG plots.
     Validate(validate::ValidateArgs),
     /// Live 3D viewer: run a scene natively and watch and steer it in the browser
-    /// (rotate the box, switch gravity, change parameters). Prints the URL to open.
+    /// (rotate the box, switch gravity, change parameters). Prints the URL to open (or opens
+    /// it: --open). The page is built into the binary, which serves it from any directory.
     View(ViewArgs),
     /// Measure simulation speed on built-in dam-break cases (particle-steps per second,
     /// nanoseconds per particle per stage, neighbours, memory).
@@ -53,6 +55,7 @@ fn main() -> ExitCode {
             threads: args.threads,
             assets: args.assets,
             speed: args.speed.0,
+            open: args.open,
         }),
     };
     match result {
@@ -75,10 +78,15 @@ struct ViewArgs {
     /// Simulation threads (0 = one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
-    /// Directory of the built page (default: viewer/dist of this repository; build it with
-    /// `npm --prefix viewer ci && npm --prefix viewer run build`).
+    /// Serve the page from this directory instead of the one built into droplet (for work
+    /// on the page: `npm --prefix viewer run build`, then reload). The built-in page is
+    /// viewer/dist as it was when droplet was compiled.
     #[arg(long)]
     assets: Option<std::path::PathBuf>,
+    /// Open the page in the default browser. Without one (a server, no desktop) droplet
+    /// says so and goes on: open the printed URL yourself.
+    #[arg(long)]
+    open: bool,
     /// Pace of the simulation: simulated seconds per wall-clock second (1 = real time,
     /// 0.25 = slow motion; 0.001 to 100), or `max` to step as fast as the machine allows.
     /// The page's speed menu changes it live.

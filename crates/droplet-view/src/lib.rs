@@ -1,7 +1,8 @@
 //! `droplet view`: a live 3D viewer for droplet simulations.
 //!
 //! [`serve`] runs a scene in a simulation thread and serves, on `127.0.0.1`, the page
-//! built in `viewer/dist` plus a WebSocket at `/ws`. The WebSocket carries binary frames
+//! (`viewer/dist`, built into the binary when the crate was compiled) plus a WebSocket at
+//! `/ws`. The WebSocket carries binary frames
 //! (positions, the box, an optional colouring attribute; see [`format`]) from the server
 //! and JSON controls (gravity, box rotation, parameters, pause/step/reset, scene picker,
 //! colouring; see [`protocol`]) from the page. Both are documented in
@@ -13,6 +14,7 @@
 #![warn(missing_docs)]
 
 pub mod format;
+mod page;
 pub mod protocol;
 mod scenes;
 mod server;
@@ -38,11 +40,15 @@ pub struct ViewOptions {
     pub port: u16,
     /// The backend's worker threads; 0 uses one per core.
     pub threads: usize,
-    /// Directory of the built page; `None` uses `viewer/dist` of this repository.
+    /// Directory of a built page to serve instead of the one built into the binary
+    /// (for work on the page: rebuild it and reload); `None` serves the built-in page.
     pub assets: Option<PathBuf>,
     /// Pace: simulated seconds per wall-clock second (`Some(1.0)` is real time); `None`
     /// steps as fast as the machine allows (the page's speed menu changes it live).
     pub speed: Option<f64>,
+    /// [`serve`] opens the page in the default browser; when none can be started it says
+    /// so and the URL it printed is the way in.
+    pub open: bool,
 }
 
 /// Writes a log line to stderr.
@@ -50,7 +56,9 @@ pub(crate) fn log(message: &str) {
     eprintln!("droplet view: {message}");
 }
 
-/// The default assets directory: `viewer/dist` at the workspace root.
+/// The repository's `viewer/dist`, where `npm --prefix viewer run build` puts the page
+/// (what the binary embeds when it is compiled; pass it as [`ViewOptions::assets`] to
+/// serve a page rebuilt since).
 pub fn default_assets_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../viewer/dist")
 }
@@ -168,7 +176,6 @@ pub fn start(opts: ViewOptions) -> anyhow::Result<RunningServer> {
         next_client: AtomicU64::new(0),
         clients: AtomicUsize::new(0),
     });
-    let assets = opts.assets.clone().unwrap_or_else(default_assets_dir);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .thread_name("droplet-view-io")
@@ -178,7 +185,7 @@ pub fn start(opts: ViewOptions) -> anyhow::Result<RunningServer> {
         .block_on(tokio::net::TcpListener::bind(("127.0.0.1", opts.port)))
         .map_err(|e| anyhow::anyhow!("cannot listen on 127.0.0.1:{}: {e}", opts.port))?;
     let addr = listener.local_addr()?;
-    let app = server::router(shared, &assets);
+    let app = server::router(shared, opts.assets.as_deref());
     let (stop_tx, stop_rx) = oneshot::channel::<()>();
     let server_task = runtime.spawn(async move {
         let result = axum::serve(listener, app)
@@ -201,12 +208,28 @@ pub fn start(opts: ViewOptions) -> anyhow::Result<RunningServer> {
 }
 
 /// Runs the viewer until Ctrl-C: prints `droplet view: http://127.0.0.1:PORT/` on stdout
-/// once the port is bound, logs to stderr.
+/// once the port is bound (and opens it in the browser with [`ViewOptions::open`]), logs
+/// to stderr.
 pub fn serve(opts: ViewOptions) -> anyhow::Result<()> {
+    let open = opts.open;
     let server = start(opts)?;
     let mut out = std::io::stdout().lock();
     writeln!(out, "droplet view: {}", server.url())?;
     out.flush()?;
     drop(out);
+    if open {
+        open_browser(&server.url());
+    }
     server.wait_for_ctrl_c()
+}
+
+/// Asks the desktop to open `url` in the default browser; a machine without one (or
+/// without a desktop) is no error: the log says so, and the printed URL remains.
+pub fn open_browser(url: &str) {
+    match open::that_detached(url) {
+        Ok(()) => log(&format!("opening {url} in the browser")),
+        Err(e) => log(&format!(
+            "could not open a browser ({e}); open {url} yourself"
+        )),
+    }
 }

@@ -1,4 +1,5 @@
-//! The HTTP side: the built page, the missing-assets page and the `/ws` WebSocket.
+//! The HTTP side: the built page (embedded, or from a directory), the missing-page page
+//! and the `/ws` WebSocket.
 
 use crate::protocol::{Control, MAX_CONTROL_BYTES, error_json, parse_control};
 use crate::sim::Command;
@@ -11,7 +12,7 @@ use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
 use futures_util::stream::{SplitSink, SplitStream};
 use futures_util::{SinkExt, StreamExt};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc::{SyncSender, TrySendError};
@@ -36,33 +37,53 @@ pub(crate) struct Shared {
     pub clients: AtomicUsize,
 }
 
-/// The router: `/ws` plus the static page (or an explanation when it is not built).
-pub(crate) fn router(shared: Arc<Shared>, assets: &Path) -> Router {
+/// The router: `/ws` plus the page, from `assets` when given, else the one built into
+/// the binary (or an explanation when there is none).
+pub(crate) fn router(shared: Arc<Shared>, assets: Option<&Path>) -> Router {
     let app = Router::new()
         .route("/ws", get(ws_handler))
         .with_state(shared);
-    if assets.join("index.html").is_file() {
-        app.fallback_service(tower_http::services::ServeDir::new(assets))
-    } else {
-        crate::log(&format!(
-            "the viewer page is not built ({} has no index.html); run \
-             `npm --prefix viewer ci && npm --prefix viewer run build`",
-            assets.display()
-        ));
-        let assets = assets.to_path_buf();
-        app.fallback(move || missing_assets(assets.clone()))
+    match assets {
+        Some(dir) if dir.join("index.html").is_file() => {
+            app.fallback_service(tower_http::services::ServeDir::new(dir))
+        }
+        Some(dir) => {
+            crate::log(&format!(
+                "the viewer page is not built ({} has no index.html); run \
+                 `npm --prefix viewer ci && npm --prefix viewer run build`",
+                dir.display()
+            ));
+            let why = format!(
+                "No <code>index.html</code> in <code>{}</code>. From the repository root, run:",
+                html_escape(&dir.display().to_string())
+            );
+            app.fallback(move || missing_page(why.clone(), "then reload this page."))
+        }
+        None if crate::page::is_embedded() => app.fallback(crate::page::serve),
+        None => {
+            crate::log(
+                "this droplet was built before the viewer page: run `npm --prefix viewer ci && \
+                 npm --prefix viewer run build`, then build droplet again (./scripts/view.sh does both)",
+            );
+            let why = "This <code>droplet</code> was built before the viewer page, so it holds \
+                       none. From the repository root, build the page:"
+                .to_string();
+            let then = "then build droplet again (<code>cargo build --release</code>, or \
+                        <code>./scripts/view.sh</code>, which does both) and restart it.";
+            app.fallback(move || missing_page(why.clone(), then))
+        }
     }
 }
 
-async fn missing_assets(assets: PathBuf) -> Response {
+/// The page served when there is none to serve: `why`, the command that builds it, `then`.
+async fn missing_page(why: String, then: &'static str) -> Response {
     let body = format!(
         "<!doctype html><meta charset=\"utf-8\"><title>droplet view: page not built</title>\
          <body style=\"font-family: sans-serif; max-width: 40em; margin: 3em auto\">\
          <h1>The viewer page is not built</h1>\
-         <p>No <code>index.html</code> in <code>{}</code>. From the repository root, run:</p>\
+         <p>{why}</p>\
          <pre>npm --prefix viewer ci &amp;&amp; npm --prefix viewer run build</pre>\
-         <p>then reload this page. The WebSocket at <code>/ws</code> is running.</p></body>",
-        html_escape(&assets.display().to_string())
+         <p>{then} The WebSocket at <code>/ws</code> is running.</p></body>"
     );
     (StatusCode::SERVICE_UNAVAILABLE, Html(body)).into_response()
 }
