@@ -268,6 +268,47 @@ impl Simulation {
         &self.particles.ids
     }
 
+    /// Replaces the fluid positions (m), given in slot order (the order of
+    /// [`Simulation::positions`]), for front ends that drive or seed the state. The
+    /// densities and pressures are recomputed for the new positions, as at construction,
+    /// which re-sorts the particles: read [`Simulation::positions`] and
+    /// [`Simulation::ids`] again afterwards. Refused without a change if the count is not
+    /// [`Simulation::len`] or a position is not finite.
+    pub fn set_positions(&mut self, positions: &[Vec3A]) -> Result<(), BuildError> {
+        self.check_replacement("positions", positions)?;
+        self.particles.x.copy_from_slice(positions);
+        self.sort_particles();
+        self.compute_densities();
+        Ok(())
+    }
+
+    /// Replaces the fluid velocities (m/s), given in slot order (the order of
+    /// [`Simulation::velocities`]). Refused without a change if the count is not
+    /// [`Simulation::len`] or a velocity is not finite.
+    pub fn set_velocities(&mut self, velocities: &[Vec3A]) -> Result<(), BuildError> {
+        self.check_replacement("velocities", velocities)?;
+        self.particles.v.copy_from_slice(velocities);
+        Ok(())
+    }
+
+    /// The checks of [`Simulation::set_positions`] and [`Simulation::set_velocities`].
+    fn check_replacement(&self, what: &str, values: &[Vec3A]) -> Result<(), BuildError> {
+        if values.len() != self.len() {
+            return Err(BuildError::InvalidSetup(format!(
+                "{} {what} given for {} particles",
+                values.len(),
+                self.len()
+            )));
+        }
+        if let Some(slot) = values.iter().position(|v| !v.is_finite()) {
+            return Err(BuildError::InvalidSetup(format!(
+                "{what}: slot {slot} (particle id {}) is not finite: {}",
+                self.particles.ids[slot], values[slot]
+            )));
+        }
+        Ok(())
+    }
+
     /// Current gravity mode.
     pub fn gravity_mode(&self) -> GravityMode {
         self.gravity_mode
@@ -484,5 +525,93 @@ impl Simulation {
             zorilla2020: &self.params.zorilla2020,
         };
         stage.compute(&input, &settings, force, flag);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 6 x 6 x 6 block of resting particles in the middle of a 1 m box.
+    fn block() -> Simulation {
+        let s = 0.02;
+        let x: Vec<Vec3A> = (0..216)
+            .map(|k| Vec3A::new((k % 6) as f32, (k / 6 % 6) as f32, (k / 36) as f32) * s)
+            .collect();
+        let v = vec![Vec3A::ZERO; x.len()];
+        Simulation::new(
+            Params::default(),
+            CubeBox::new(Vec3A::ZERO, 0.5),
+            GravityMode::Off,
+            x,
+            v,
+        )
+        .unwrap()
+    }
+
+    /// Positions set in slot order land on the right particles (frames are by id), and
+    /// the densities are those of the new state: a translated block has the same ones.
+    #[test]
+    fn set_positions_takes_slot_order_and_recomputes_densities() {
+        let mut sim = block();
+        let before = sim.frame();
+        let shift = Vec3A::new(0.1, -0.2, 0.05);
+        let moved: Vec<Vec3A> = sim.positions().iter().map(|&x| x + shift).collect();
+        sim.set_positions(&moved).unwrap();
+        let after = sim.frame();
+        for id in 0..sim.len() {
+            let expected = Vec3A::from(before.positions[id]) + shift;
+            assert!((Vec3A::from(after.positions[id]) - expected).length() < 1e-6);
+            let (a, b) = (after.densities[id], before.densities[id]);
+            assert!((a - b).abs() < 1e-3 * b, "id {id}: {a} vs {b}");
+        }
+        // Squeezed to half the spacing, the block is denser than before.
+        let squeezed: Vec<Vec3A> = sim.positions().iter().map(|&x| 0.5 * x).collect();
+        sim.set_positions(&squeezed).unwrap();
+        let max = |f: &Frame| f.densities.iter().copied().fold(0.0, Real::max);
+        assert!(max(&sim.frame()) > 2.0 * max(&before));
+    }
+
+    #[test]
+    fn set_velocities_takes_slot_order() {
+        let mut sim = block();
+        let v: Vec<Vec3A> = sim
+            .ids()
+            .iter()
+            .map(|&id| Vec3A::new(id as f32, 0.0, -1.0))
+            .collect();
+        sim.set_velocities(&v).unwrap();
+        let frame = sim.frame();
+        for (id, v) in frame.velocities.iter().enumerate() {
+            assert_eq!(*v, [id as f32, 0.0, -1.0]);
+        }
+    }
+
+    /// A wrong count or a non-finite value is refused, and nothing changes.
+    #[test]
+    fn bad_replacements_are_refused_without_a_change() {
+        let mut sim = block();
+        let before = sim.frame();
+        let short = vec![Vec3A::ZERO; sim.len() - 1];
+        let e = sim.set_positions(&short).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "invalid setup: 215 positions given for 216 particles"
+        );
+        let mut nan = sim.velocities().to_vec();
+        nan[7].y = f32::NAN;
+        let e = sim.set_velocities(&nan).unwrap_err();
+        let id = sim.ids()[7];
+        assert!(
+            e.to_string()
+                .contains(&format!("slot 7 (particle id {id}) is not finite")),
+            "{e}"
+        );
+        let mut inf = sim.positions().to_vec();
+        inf[0].x = f32::INFINITY;
+        assert!(sim.set_positions(&inf).is_err());
+        let after = sim.frame();
+        assert_eq!(after.positions, before.positions);
+        assert_eq!(after.velocities, before.velocities);
     }
 }
