@@ -25,6 +25,15 @@ fi
 target/pyenv/bin/pip install -q -r tests/python/requirements.txt
 target/pyenv/bin/python tests/python/readback.py "${CARGO_TARGET_DIR:-target}/release/droplet"
 
+echo "== Python package: built by pip (maturin), installed in a fresh venv, pytest"
+# Recreated every run so that the install is really from scratch; the build reuses the
+# cargo target directory. The install command is the README's.
+rm -rf target/pkgenv
+python3 -m venv target/pkgenv
+target/pkgenv/bin/pip install -q -r crates/droplet-py/tests/requirements.txt
+target/pkgenv/bin/pip install -q ./crates/droplet-py
+(cd crates/droplet-py/tests && ../../../target/pkgenv/bin/python -m pytest -q -W error)
+
 if [ "${DROPLET_TEST_BLENDER:-0}" = "1" ]; then
   echo "== optional: the mesh sequence imported into Blender (bpy from PyPI, ~370 MB)"
   if [ ! -x target/bpyenv/bin/python ]; then
