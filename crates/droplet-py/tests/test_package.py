@@ -2,10 +2,15 @@
 
 import ast
 import inspect
+import subprocess
+import sys
 from pathlib import Path
+
+import pytest
 
 import droplet
 import droplet._droplet as ext
+from conftest import REPO
 
 PACKAGE = Path(droplet.__file__).parent
 
@@ -73,3 +78,24 @@ def test_martin_and_moyce_is_the_engines_table():
     table = droplet.MARTIN_MOYCE_FRONT
     assert len(table) == 15 and table[0] == (0.41, 1.11) and table[-1] == (3.33, 4.11)
     assert all(t1 < t2 and z1 < z2 for (t1, z1), (t2, z2) in zip(table, table[1:]))
+
+
+def test_the_stubs_match_the_module_and_type_the_example(tmp_path):
+    """mypy's stubtest compares the stubs with the module at run time (names, signatures,
+    properties); mypy then checks the example and the progress bar against them."""
+    pytest.importorskip("mypy")
+    stubtest = subprocess.run(
+        [sys.executable, "-m", "mypy.stubtest", "droplet._droplet"],
+        capture_output=True,
+        text=True,
+    )
+    assert stubtest.returncode == 0, stubtest.stdout + stubtest.stderr
+    cache = tmp_path / "mypy_cache"
+    for target in [[str(REPO / "examples" / "python" / "dam_break_front.py")], ["-p", "droplet"]]:
+        checked = subprocess.run(
+            [sys.executable, "-m", "mypy", "--ignore-missing-imports", "--cache-dir", str(cache)]
+            + target,
+            capture_output=True,
+            text=True,
+        )
+        assert checked.returncode == 0, checked.stdout + checked.stderr

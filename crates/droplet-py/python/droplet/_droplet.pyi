@@ -3,7 +3,7 @@ float32 (positions, velocities, densities, pressures, mesh vertices) or uint32 (
 triangles). The full reference is docs/python.md."""
 
 import os
-from typing import Any, Callable, Dict, Iterator, List, Literal, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, Iterator, List, Literal, Optional, Sequence, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
@@ -13,6 +13,18 @@ _Vector = Union[Sequence[float], npt.ArrayLike]
 _Float32Array = npt.NDArray[np.float32]
 _UInt32Array = npt.NDArray[np.uint32]
 
+__all__ = [
+    "BlowUp",
+    "FRAME_EXTENSIONS",
+    "MARTIN_MOYCE_FRONT",
+    "Mesh",
+    "Scene",
+    "SceneError",
+    "Simulation",
+    "StepReport",
+    "__version__",
+    "mesh",
+]
 __version__: str
 FRAME_EXTENSIONS: List[str]
 """Extensions `Simulation.write` takes: `.ply` (binary PLY), `.vtp` (VTK PolyData)."""
@@ -45,6 +57,7 @@ class BlowUp(RuntimeError):
     cause: str
     """The likely cause."""
 
+@final
 class Scene:
     """A parsed and validated scene (docs/scene-format.md has every key)."""
 
@@ -81,6 +94,7 @@ class Scene:
     def sampled_particles(self) -> int:
         """Fluid particles the scene samples (before obstacles remove any)."""
 
+@final
 class StepReport:
     """What one step measured."""
 
@@ -117,6 +131,7 @@ class StepReport:
     def as_dict(self) -> Dict[str, Any]:
         """The fields as a dict."""
 
+@final
 class Simulation:
     """A running simulation (make one with `Scene.build`). The state arrays are in the
     engine's current order (see `ids`), copied once per state and read-only; `frame()`
@@ -246,6 +261,7 @@ class Simulation:
     @time_step.setter
     def time_step(self, value: float) -> None: ...
 
+@final
 class Mesh:
     """A closed triangle mesh; unpacks as `vertices, triangles = mesh`."""
 
