@@ -5,7 +5,7 @@
 //! The engine's own slot-order storage is never exposed to Python: it changes under a
 //! reader during a step (which runs with the GIL released, so another Python thread
 //! could read it mid-step) and its buffers are reused as scratch space when the
-//! particles are re-sorted (the positions buffer holds accelerations after a step). The
+//! particles are re-sorted (after a step the old positions buffer holds velocities). The
 //! state properties of `Simulation` therefore copy each array once per state, on first
 //! read, and hand out that one copy until the next step (see `sim::StateCache`).
 //!

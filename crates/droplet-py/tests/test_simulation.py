@@ -164,7 +164,12 @@ def test_write_picks_the_format_by_extension(block, tmp_path):
     assert b"element vertex 1000\n" in ply
     vtp = (tmp_path / "frame.vtp").read_text(errors="replace")
     assert "PolyData" in vtp and 'NumberOfPoints="1000"' in vtp
-    assert sorted(droplet.FRAME_EXTENSIONS) == [".ply", ".vtp"]
+    # Every format the engine lists is written (formats added to the engine flow in).
+    assert {".ply", ".vtp"} <= set(droplet.FRAME_EXTENSIONS)
+    for ext in droplet.FRAME_EXTENSIONS:
+        path = tmp_path / f"every{ext}"
+        sim.write(path)
+        assert path.stat().st_size > 0, ext
     with pytest.raises(ValueError) as info:
         sim.write(tmp_path / "frame.xyz")
     for ext in droplet.FRAME_EXTENSIONS:
