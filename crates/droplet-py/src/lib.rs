@@ -9,6 +9,7 @@
 //! - [`arrays`] -- numpy arrays out of and into the engine's vectors (what is copied, and
 //!   why, is in its docs and in docs/python.md).
 //! - [`errors`] -- `SceneError` and `BlowUp` with their fields as attributes.
+//! - [`view`] -- `view()` and `Viewer`: the live viewer's server, page built in.
 //!
 //! The engine is used through its public API only: `Scene`, `Setup`, `CpuBackend` (the
 //! CPU backend, for its slot-order arrays) and the `Backend` trait for controls.
@@ -19,6 +20,7 @@ pub mod mesh;
 pub mod report;
 pub mod scene;
 pub mod sim;
+pub mod view;
 
 use pyo3::prelude::*;
 
@@ -35,6 +37,8 @@ fn droplet_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<report::StepReport>()?;
     m.add_class::<mesh::Mesh>()?;
     m.add_function(wrap_pyfunction!(mesh::mesh, m)?)?;
+    m.add_class::<view::Viewer>()?;
+    m.add_function(wrap_pyfunction!(view::view, m)?)?;
     m.add(
         "FRAME_EXTENSIONS",
         droplet::scene::OutputFormat::ALL

@@ -19,8 +19,10 @@ from ._droplet import (
     SceneError,
     Simulation,
     StepReport,
+    Viewer,
     __version__,
     mesh,
+    view,
 )
 
 __all__ = [
@@ -32,6 +34,8 @@ __all__ = [
     "SceneError",
     "Simulation",
     "StepReport",
+    "Viewer",
     "__version__",
     "mesh",
+    "view",
 ]

@@ -22,8 +22,10 @@ __all__ = [
     "SceneError",
     "Simulation",
     "StepReport",
+    "Viewer",
     "__version__",
     "mesh",
+    "view",
 ]
 __version__: str
 FRAME_EXTENSIONS: List[str]
@@ -292,3 +294,28 @@ def mesh(
     smoothing_beta: float = 0.5,
 ) -> Mesh:
     """The surface around (n, 3) positions (m) by marching cubes on the SPH density."""
+
+@final
+class Viewer:
+    """A running live-viewer server (`view()`); stopped by `stop()` or when collected."""
+
+    @property
+    def url(self) -> str:
+        """The page's address, http://127.0.0.1:PORT/."""
+    @property
+    def running(self) -> bool:
+        """Whether the server still runs."""
+    def stop(self) -> None:
+        """Stops the server and its simulation (no-op when stopped)."""
+    def wait(self) -> None:
+        """Blocks until Ctrl-C (KeyboardInterrupt), then stops the server."""
+
+def view(
+    scene: Optional[_Path] = None,
+    port: int = 0,
+    threads: int = 0,
+    speed: Optional[float] = None,
+    open: bool = True,
+) -> Viewer:
+    """Starts the live viewer on a scene file (None: the built-in default scene), with the
+    page built into the module; returns at once."""
