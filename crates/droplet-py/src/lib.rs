@@ -4,6 +4,7 @@
 //! - [`scene`] -- `Scene` (load / from_toml / from_dict, build) and dicts to TOML.
 //! - [`sim`] -- `Simulation`: stepping with the GIL released and Ctrl-C between chunks of
 //!   steps, arrays, controls, frames and files.
+//! - [`stepping`] -- what `Simulation`'s methods share: stepping in chunks, argument checks.
 //! - [`report`] -- `StepReport`.
 //! - [`mesh`] -- `mesh()` and `Mesh` (surface reconstruction by droplet-mesh).
 //! - [`arrays`] -- numpy arrays out of and into the engine's vectors (what is copied, and
@@ -20,6 +21,7 @@ pub mod mesh;
 pub mod report;
 pub mod scene;
 pub mod sim;
+pub mod stepping;
 pub mod view;
 
 use pyo3::prelude::*;

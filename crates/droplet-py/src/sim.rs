@@ -13,6 +13,7 @@
 use crate::arrays;
 use crate::errors::{blow_up, build_error};
 use crate::report::StepReport;
+use crate::stepping::{checked, name_of, slot_order, step_chunk};
 use droplet::backend::{Backend, Control, CpuBackend};
 use droplet::surface::SurfaceTensionMethod;
 use droplet::{GravityMode, Params};
@@ -22,11 +23,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard, TryLockError};
-use std::time::{Duration, Instant};
 
-/// Longest stretch of stepping without the GIL (s): the latency of Ctrl-C, progress
-/// updates and other Python threads' access to the simulation.
-pub const CHUNK_SECONDS: f64 = 0.05;
+pub use crate::stepping::CHUNK_SECONDS;
 
 /// The slot-order arrays handed out since the state last changed: each is copied out of
 /// the engine on first read and the same array is returned until the next change
@@ -83,38 +81,6 @@ impl Inner {
             )?;
         }
         Ok(())
-    }
-}
-
-/// How a run of steps ended.
-enum Stop {
-    /// `max_steps` taken, or the time reached.
-    Done,
-    /// A chunk's wall time is up: the caller checks signals and comes back.
-    Chunk,
-}
-
-/// Steps `backend` until `max_steps` are taken, its time reaches `until` (s), or a chunk's
-/// wall time is up; returns the steps taken and how it ended, or the blow-up.
-fn step_chunk(
-    backend: &mut CpuBackend,
-    max_steps: u64,
-    until: f64,
-) -> (u64, Result<Stop, droplet::BlowUp>) {
-    let start = Instant::now();
-    let chunk = Duration::from_secs_f64(CHUNK_SECONDS);
-    let mut taken = 0;
-    loop {
-        if taken >= max_steps || backend.time() >= until - 1e-12 {
-            return (taken, Ok(Stop::Done));
-        }
-        if let Err(e) = backend.step() {
-            return (taken + 1, Err(e));
-        }
-        taken += 1;
-        if start.elapsed() >= chunk {
-            return (taken, Ok(Stop::Chunk));
-        }
     }
 }
 
@@ -186,27 +152,6 @@ impl Simulation {
         change(&mut params);
         inner.set_params(py, params)
     }
-}
-
-/// `value` if finite and `>= 0` (`> 0` if `positive`), else a `ValueError` naming `what`.
-fn checked(value: f32, what: &str, unit: &str, positive: bool) -> PyResult<f32> {
-    let ok = value.is_finite() && if positive { value > 0.0 } else { value >= 0.0 };
-    if ok {
-        Ok(value)
-    } else {
-        let bound = if positive { "> 0" } else { ">= 0" };
-        Err(PyValueError::new_err(format!(
-            "{what} = {value} is not valid: must be finite and {bound} ({unit})"
-        )))
-    }
-}
-
-/// The name of a method or mode as the scene files spell it.
-fn name_of<T: serde::Serialize>(value: &T) -> String {
-    serde_json::to_value(value)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_string))
-        .unwrap_or_default()
 }
 
 #[pymethods]
@@ -799,14 +744,5 @@ impl Simulation {
             ),
             Err(_) => format!("Simulation({:?}, busy)", self.label),
         }
-    }
-}
-
-/// `values` in slot order: as given, or permuted from id order with `ids` (slot -> id).
-fn slot_order(values: Vec<Vec3A>, by_id: bool, ids: &[u32]) -> Vec<Vec3A> {
-    if by_id {
-        ids.iter().map(|&id| values[id as usize]).collect()
-    } else {
-        values
     }
 }
