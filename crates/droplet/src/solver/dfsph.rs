@@ -44,12 +44,15 @@
 
 use super::{IterativeParams, SolveReport};
 use crate::Real;
-use crate::block::{LANES, gather_lanes};
 use crate::container::BoxFrame;
 use crate::kernel::CubicSpline;
-use crate::neighbours::{CHUNK as LIST_CHUNK, ChunkNeighbours, NeighbourLists};
-use glam::{Vec3, Vec3A};
+use crate::neighbours::{CHUNK as LIST_CHUNK, NeighbourLists};
+use glam::Vec3A;
+pub use pair_gradients::PairGradients;
+use pair_gradients::push_gradients;
 use rayon::prelude::*;
+
+mod pair_gradients;
 
 /// Fixed chunk size for parallel loops and deterministic sums.
 const CHUNK: usize = 1024;
@@ -82,54 +85,6 @@ pub struct DfsphScratch {
     /// with it the iterations' passes need no loop over the solids
     /// ([`pressure_accelerations`]).
     pub grad_sum: Vec<Vec3A>,
-}
-
-/// The kernel gradients of the step's neighbour pairs, aligned with the density pass's
-/// lists (one vector per list chunk): $\nabla W_{ij}$ for fluid pairs and
-/// $g_b = \rho_0 V_b \nabla W_{ib}$ for boundary particles. [`compute_alpha`] fills them;
-/// the solves' two neighbour passes per iteration read them instead of evaluating the
-/// kernel (a square root and a branch per pair).
-#[derive(Clone, Debug, Default)]
-pub struct PairGradients {
-    fluid: Vec<Vec<Vec3>>,
-    boundary: Vec<Vec<Vec3>>,
-}
-
-impl PairGradients {
-    /// Fluid neighbours of `slot` with their gradients.
-    #[inline(always)]
-    fn fluid<'g>(&'g self, lists: &'g [ChunkNeighbours], slot: usize) -> (&'g [u32], &'g [Vec3]) {
-        let (c, k) = (slot / LIST_CHUNK, slot % LIST_CHUNK);
-        let l = &lists[c];
-        let r = l.starts[k] as usize..l.starts[k + 1] as usize;
-        (&l.slots[r.clone()], &self.fluid[c][r])
-    }
-
-    /// Boundary particles near `slot` with their $g_b$ (empty without boundary particles).
-    #[inline(always)]
-    fn boundary<'g>(
-        &'g self,
-        lists: &'g [ChunkNeighbours],
-        slot: usize,
-    ) -> (&'g [u32], &'g [Vec3]) {
-        let (c, k) = (slot / LIST_CHUNK, slot % LIST_CHUNK);
-        let l = &lists[c];
-        if l.boundary_starts.is_empty() {
-            return (&[], &[]);
-        }
-        let r = l.boundary_starts[k] as usize..l.boundary_starts[k + 1] as usize;
-        (&l.boundary_slots[r.clone()], &self.boundary[c][r])
-    }
-
-    fn heap_bytes(&self) -> usize {
-        std::mem::size_of::<Vec3>()
-            * self
-                .fluid
-                .iter()
-                .chain(&self.boundary)
-                .map(Vec::capacity)
-                .sum::<usize>()
-    }
 }
 
 impl DfsphScratch {
@@ -292,41 +247,6 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
                 0.0
             };
         });
-}
-
-/// Appends $w(j) \nabla W(x_i - x_j)$ for each `j` of `slots` to `out`, four pairs at a
-/// time in SIMD lanes (the square root and the spline's branch per pair cost 9 ns each
-/// when scalar, the largest part of the solver's set-up).
-#[inline]
-fn push_gradients(
-    kernel: &CubicSpline,
-    x_i: Vec3A,
-    x: &[Vec3A],
-    slots: &[u32],
-    weight: impl Fn(usize) -> Real,
-    out: &mut Vec<Vec3>,
-) {
-    use wide::f32x4;
-    let (xi, yi, zi) = (
-        f32x4::splat(x_i.x),
-        f32x4::splat(x_i.y),
-        f32x4::splat(x_i.z),
-    );
-    let whole = slots.chunks_exact(LANES);
-    let rest = whole.remainder();
-    for chunk in whole {
-        let j: [usize; LANES] = std::array::from_fn(|l| chunk[l] as usize);
-        let [xj, yj, zj] = gather_lanes(x, &j);
-        let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
-        let f =
-            kernel.gradient_factor_lanes(dx * dx + dy * dy + dz * dz) * f32x4::from(j.map(&weight));
-        let rows = f32x4::transpose([dx * f, dy * f, dz * f, f32x4::ZERO]);
-        out.extend(rows.map(|r| Vec3::from_slice(&r.to_array()[..3])));
-    }
-    for &j in rest {
-        let x_ij = x_i - x[j as usize];
-        out.push((kernel.gradient(x_ij, x_ij.length()) * weight(j as usize)).into());
-    }
 }
 
 /// Average of `f(i)` over `0..n`, summed in fixed chunks (deterministic).
