@@ -17,7 +17,7 @@ pub enum ViscosityKernel {
     /// The seed's choice: the poly6 Laplacian (can be negative near the centre).
     Poly6,
     /// The SPH Laplacian of the velocity with the cubic spline's gradient (Ihmsen et al.
-    /// 2014; SPlisHSPlasH's "standard" viscosity), a pass of its own
+    /// 2014; SPlisHSPlasH's "standard" viscosity), in the force pass's lanes
     /// ([`crate::viscosity`]); at rest density it is SPlisHSPlasH's with $\nu = \mu/\rho_0$.
     Ihmsen2014,
 }
