@@ -161,14 +161,8 @@ impl CellBlock {
     #[inline]
     pub fn cubic_sum_and_neighbours(&mut self, x_i: Vec3A, h: Real, out: &mut Vec<u32>) -> Real {
         use wide::f32x4;
-        let inv_h = 1.0 / h;
-        let spline = |r2: f32x4| {
-            let q = r2.sqrt() * f32x4::splat(inv_h);
-            let a = (f32x4::splat(1.0) - q).fast_max(f32x4::ZERO);
-            let outer = f32x4::splat(2.0) * a * a * a;
-            let inner = f32x4::splat(6.0) * q * q * (q - f32x4::splat(1.0)) + f32x4::splat(1.0);
-            q.simd_le(f32x4::splat(0.5)).select(inner, outer)
-        };
+        let kernel = crate::kernel::CubicSpline::new(h);
+        let spline = |r2: f32x4| kernel.shape_lanes(r2.sqrt());
         if self.slots.len() > OFFSETS {
             return self.sum_and_neighbours(x_i, h * h, out, spline);
         }

@@ -194,12 +194,24 @@ impl CubicSpline {
         x * (self.norm * self.inv_h * d / r)
     }
 
-    /// $W'(r)/r$ for four squared distances at once, so that $\nabla W(x) = x\,W'(r)/r$ as
-    /// in [`CubicSpline::gradient`]: zero at $r = 0$ and for $r \ge h$.
+    /// $f(q)$ of [`CubicSpline::value`] for four distances $r$ at once, without the constant
+    /// $k$: zero for $r \ge h$ (and for padding lanes far away).
     #[inline(always)]
-    pub fn gradient_factor_lanes(&self, r2: wide::f32x4) -> wide::f32x4 {
+    pub fn shape_lanes(&self, r: wide::f32x4) -> wide::f32x4 {
         use wide::f32x4;
-        let r = r2.sqrt();
+        let q = r * f32x4::splat(self.inv_h);
+        let one = f32x4::splat(1.0);
+        let a = (one - q).fast_max(f32x4::ZERO);
+        let outer = f32x4::splat(2.0) * a * a * a;
+        let inner = f32x4::splat(6.0) * q * q * (q - one) + one;
+        q.simd_le(f32x4::splat(0.5)).select(inner, outer)
+    }
+
+    /// $W'(r)/r$ for four distances $r$ at once, so that $\nabla W(x) = x\,W'(r)/r$ as in
+    /// [`CubicSpline::gradient`]: zero at $r = 0$ and for $r \ge h$.
+    #[inline(always)]
+    pub fn gradient_factor_lanes(&self, r: wide::f32x4) -> wide::f32x4 {
+        use wide::f32x4;
         let q = r * f32x4::splat(self.inv_h);
         let one = f32x4::splat(1.0);
         let inner = (f32x4::splat(18.0) * q - f32x4::splat(12.0)) * q;
@@ -380,14 +392,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_cubic_gradient_lanes_match_the_scalar_gradient() {
+    fn the_cubic_spline_lanes_match_the_scalar_kernel() {
         // Distances across both pieces of the spline, its joint, the support's edge, beyond
         // it and zero (the particle itself).
         let k = CubicSpline::new(0.04);
         let r: Vec<Real> = (0..=48).map(|i| i as Real * 0.001).collect();
         for chunk in r.chunks(4).filter(|c| c.len() == 4) {
-            let r2: [Real; 4] = std::array::from_fn(|l| chunk[l] * chunk[l]);
-            let lanes = k.gradient_factor_lanes(wide::f32x4::from(r2)).to_array();
+            let r4: [Real; 4] = chunk.try_into().unwrap();
+            let lanes = k.gradient_factor_lanes(wide::f32x4::from(r4)).to_array();
+            let shape = k.shape_lanes(wide::f32x4::from(r4)).to_array();
             for (l, &r) in chunk.iter().enumerate() {
                 let x = Vec3A::new(r, 0.0, 0.0);
                 let scalar = k.gradient(x, r).x;
@@ -395,6 +408,12 @@ mod tests {
                 assert!(
                     (lane - scalar).abs() <= 1e-5 * scalar.abs().max(1.0),
                     "r = {r}: lanes {lane}, scalar {scalar}"
+                );
+                let value = shape[l] * k.normalisation();
+                assert!(
+                    (value - k.value(r)).abs() <= 1e-5 * k.normalisation(),
+                    "r = {r}: lanes {value}, scalar {}",
+                    k.value(r)
                 );
             }
         }

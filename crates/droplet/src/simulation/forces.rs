@@ -319,8 +319,6 @@ impl ForceContext {
         // position and velocity and the constants did not fit in 16 SSE registers).
         let (three_h2, seven) = (f32x4::splat(3.0 * h * h), f32x4::splat(7.0));
         let r_min = f32x4::splat(1e-6 * h);
-        let (inv_h, one, half) = (f32x4::splat(1.0 / h), f32x4::splat(1.0), f32x4::splat(0.5));
-        let (twelve, eighteen, six) = (f32x4::splat(12.0), f32x4::splat(18.0), f32x4::splat(6.0));
         let eps = f32x4::splat(viscosity::EPSILON * h * h);
         let mut acc = [zero; 6];
         let mut term_acc = term.zero();
@@ -386,14 +384,9 @@ impl ForceContext {
                     acc[2] += g_p * dz;
                 }
                 if VISCOSITY == V_IHMSEN {
-                    // V_j (v_ij . x_ij) / (r^2 + eps) W'(r) / r, along x_ij; W' without its
-                    // constant k / h, which multiplies the finished sum.
-                    let s = r * inv_h;
-                    let inner = (eighteen * s - twelve) * s;
-                    let outer = (one - s).fast_max(zero);
-                    let slope = s.simd_le(half).select(inner, -six * outer * outer);
+                    // V_j (v_ij . x_ij) / (r^2 + eps) W'(r) / r, along x_ij.
                     let along = -(dvx * dx + dvy * dy + dvz * dz);
-                    let w_v = vol * along / (r2 + eps) * slope / r.fast_max(r_min);
+                    let w_v = vol * along / (r2 + eps) * self.cubic.gradient_factor_lanes(r);
                     acc[3] += w_v * dx;
                     acc[4] += w_v * dy;
                     acc[5] += w_v * dz;
@@ -440,7 +433,7 @@ impl ForceContext {
             _ => 0.0,
         };
         let viscosity_factor = if VISCOSITY == V_IHMSEN {
-            viscosity::FACTOR * self.cubic.normalisation() * self.cubic.inverse_support_radius()
+            viscosity::FACTOR
         } else if VISCOSITY == V_POLY6 {
             poly6_grad
         } else {

@@ -84,8 +84,8 @@ pub(super) fn push_gradients(
         let j: [usize; LANES] = std::array::from_fn(|l| chunk[l] as usize);
         let [xj, yj, zj] = gather_lanes(x, &j);
         let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
-        let f =
-            kernel.gradient_factor_lanes(dx * dx + dy * dy + dz * dz) * f32x4::from(j.map(&weight));
+        let f = kernel.gradient_factor_lanes((dx * dx + dy * dy + dz * dz).sqrt())
+            * f32x4::from(j.map(&weight));
         let rows = f32x4::transpose([dx * f, dy * f, dz * f, f32x4::ZERO]);
         out.extend(rows.map(|r| Vec3::from_slice(&r.to_array()[..3])));
     }
