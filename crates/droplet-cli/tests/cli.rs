@@ -1,20 +1,8 @@
 //! End-to-end tests of the `droplet` binary.
 
-use std::path::Path;
-use std::process::Command;
+mod common;
 
-fn droplet() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_droplet"))
-}
-
-const SMALL: &str = "version = 1\nname = \"small\"\n[simulation]\nparticle_spacing = 0.05\ntime_step = 5e-4\n\
-[[fluid]]\nshape = \"box\"\nmin = [-0.5, -0.5, -0.5]\nmax = [0.0, 0.0, 0.0]\n";
-
-fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
+use common::{SMALL, droplet, write};
 
 #[test]
 fn run_writes_frames_and_a_summary() {

@@ -1,16 +1,15 @@
 //! `droplet run --format usd | bgeo` and USD meshes, end to end (the files' contents are
 //! read back with usd-core and a BGEO reader in tests/python/readback.py).
 
+mod common;
+
+use common::SMALL;
 use std::io::Read;
 use std::path::Path;
-use std::process::Command;
 
-const SMALL: &str = "version = 1\n[simulation]\nparticle_spacing = 0.05\ntime_step = 5e-4\n\
-[[fluid]]\nshape = \"box\"\nmin = [-0.5, -0.5, -0.5]\nmax = [0.0, 0.0, 0.0]\n";
-
-/// Runs `droplet` with `args`; returns whether it succeeded and its stderr.
+/// Runs `droplet` with `args` and `--out out`; returns whether it succeeded and its stderr.
 fn droplet(args: &[&str], out: &Path) -> (bool, String) {
-    let output = Command::new(env!("CARGO_BIN_EXE_droplet"))
+    let output = common::droplet()
         .args(args)
         .arg("--out")
         .arg(out)
