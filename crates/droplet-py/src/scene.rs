@@ -15,14 +15,13 @@ use std::path::{Path, PathBuf};
 #[pyclass(module = "droplet", frozen)]
 pub struct Scene {
     scene: droplet::Scene,
-    text: String,
 }
 
 impl Scene {
     fn parse(py: Python<'_>, text: String, origin: &str, base_dir: &Path) -> PyResult<Self> {
         let scene =
             droplet::Scene::parse_in(&text, origin, base_dir).map_err(|e| scene_error(py, &e))?;
-        Ok(Self { scene, text })
+        Ok(Self { scene })
     }
 }
 
@@ -33,9 +32,7 @@ impl Scene {
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
         let scene = droplet::Scene::load(&path).map_err(|e| scene_error(py, &e))?;
-        // The engine read it just now; read again for `toml` (a failure leaves it empty).
-        let text = std::fs::read_to_string(&path).unwrap_or_default();
-        Ok(Self { scene, text })
+        Ok(Self { scene })
     }
 
     /// Parses and validates scene TOML text. `name` labels it in errors (default
@@ -77,7 +74,6 @@ impl Scene {
     fn default() -> Self {
         Self {
             scene: droplet::Scene::default_scene(),
-            text: droplet::scene::DEFAULT_SCENE_TOML.into(),
         }
     }
 
@@ -123,7 +119,7 @@ impl Scene {
     /// The scene's TOML text (for `from_dict`, the TOML the dict was turned into).
     #[getter]
     fn toml(&self) -> String {
-        self.text.clone()
+        self.scene.text().to_string()
     }
 
     /// `simulation.duration` (s): how long `droplet run` simulates this scene.

@@ -100,6 +100,11 @@ impl Scene {
         Ok(scene)
     }
 
+    /// The scene's TOML text as it was parsed.
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+
     /// An error at `key` (a dotted path such as `fluid[1].radius`), on the key's line.
     fn error(&self, key: &str, message: impl Into<String>) -> SceneError {
         SceneError {
