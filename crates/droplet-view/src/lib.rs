@@ -28,7 +28,7 @@ use std::io::Write;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, AtomicUsize};
+use std::sync::atomic::AtomicU64;
 use tokio::sync::{broadcast, oneshot, watch};
 
 /// Options of [`serve`].
@@ -174,7 +174,7 @@ pub fn start(opts: ViewOptions) -> anyhow::Result<RunningServer> {
         events: event_tx,
         scenes: scenes_json.into(),
         next_client: AtomicU64::new(0),
-        clients: AtomicUsize::new(0),
+        clients: std::sync::Mutex::new(0),
     });
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

@@ -14,7 +14,7 @@ use futures_util::stream::{SplitSink, SplitStream};
 use futures_util::{SinkExt, StreamExt};
 use std::path::Path;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{SyncSender, TrySendError};
 use std::time::Duration;
 use tokio::sync::{broadcast, mpsc, watch};
@@ -34,7 +34,19 @@ pub(crate) struct Shared {
     pub events: broadcast::Sender<Utf8Bytes>,
     pub scenes: Utf8Bytes,
     pub next_client: AtomicU64,
-    pub clients: AtomicUsize,
+    /// Open connections. A mutex, not an atomic: the count changes and its log line is
+    /// written under one lock, so the log's last "(n open)" is the current count (with an
+    /// atomic, two clients leaving at once could log their counts out of order).
+    pub clients: std::sync::Mutex<usize>,
+}
+
+impl Shared {
+    /// Changes the open-connection count and logs the line `change` returns, both under
+    /// the count's lock.
+    fn count_clients(&self, change: impl FnOnce(&mut usize) -> String) {
+        let mut n = self.clients.lock().unwrap_or_else(|e| e.into_inner());
+        crate::log(&change(&mut n));
+    }
 }
 
 /// The router: `/ws` plus the page, from `assets` when given, else the one built into
@@ -100,11 +112,15 @@ async fn ws_handler(ws: WebSocketUpgrade, State(shared): State<Arc<Shared>>) -> 
         .on_failed_upgrade(|e| crate::log(&format!("WebSocket upgrade failed: {e}")))
         .on_upgrade(move |socket| async move {
             let id = shared.next_client.fetch_add(1, Ordering::Relaxed) + 1;
-            let n = shared.clients.fetch_add(1, Ordering::Relaxed) + 1;
-            crate::log(&format!("client {id} connected ({n} open)"));
+            shared.count_clients(|n| {
+                *n += 1;
+                format!("client {id} connected ({n} open)")
+            });
             let reason = client(socket, &shared, id).await;
-            let n = shared.clients.fetch_sub(1, Ordering::Relaxed) - 1;
-            crate::log(&format!("client {id} gone: {reason} ({n} open)"));
+            shared.count_clients(|n| {
+                *n -= 1;
+                format!("client {id} gone: {reason} ({n} open)")
+            });
         })
 }
 
