@@ -197,6 +197,23 @@ impl ServerProcess {
         (open, total)
     }
 
+    /// The ids of the clients the log shows connected and not gone (for a failure's
+    /// message: which connection stayed open).
+    fn still_open(&self) -> Vec<u64> {
+        let log = self.log_text();
+        let id = |l: &str, tail: &str| -> Option<u64> {
+            let rest = l.split("client ").nth(1)?;
+            let (n, after) = rest.split_once(' ')?;
+            after.starts_with(tail).then(|| n.parse().ok()).flatten()
+        };
+        let gone: std::collections::HashSet<u64> =
+            log.lines().filter_map(|l| id(l, "gone:")).collect();
+        log.lines()
+            .filter_map(|l| id(l, "connected ("))
+            .filter(|i| !gone.contains(i))
+            .collect()
+    }
+
     /// Closes the server's stdin and waits for it to exit.
     fn stop(mut self) -> std::process::ExitStatus {
         drop(self.child.stdin.take());
@@ -1028,7 +1045,8 @@ fn soak() {
         assert!(
             settle.elapsed() < Duration::from_secs(20),
             "20 s after the soak the server still counts {open:?} open connections, \
-             not 1 (the good client)"
+             not 1 (the good client); connected and not gone: clients {:?}",
+            server.still_open()
         );
         std::thread::sleep(Duration::from_millis(100));
     }
