@@ -265,6 +265,23 @@ pub fn validate(args: ValidateArgs) -> anyhow::Result<()> {
         md.push_str("\n## Targets missed, and why\n\n");
         md.push_str(&notes);
     }
+    // Figures without a target (reported for what they show) and their explanations.
+    let mut remarks = String::new();
+    for r in &reports {
+        for m in r.metrics.iter().filter(|m| m.tolerance.is_none()) {
+            if let Some(why) = known_deviation(&r.case, &r.solver, &r.walls, &m.name) {
+                let _ = writeln!(
+                    remarks,
+                    "- **{} / {} / {}** ({:.4}): {why}\n",
+                    r.case, r.solver, m.name, m.value
+                );
+            }
+        }
+    }
+    if !remarks.is_empty() {
+        md.push_str("\n## Figures without a target\n\n");
+        md.push_str(&remarks);
+    }
     md.push_str("\n## Plots\n\n");
     for case in &cases {
         let of_case: Vec<&CaseReport> = reports.iter().filter(|r| &r.case == case).collect();

@@ -153,26 +153,37 @@ pub fn known_deviation(
     metric: &str,
 ) -> Option<&'static str> {
     Some(match (case, solver, walls) {
+        ("hydrostatic", "muller2003" | "wcsph", "planes") if metric.ends_with("wall layer") => {
+            "Plane walls hold the seed's and WCSPH's wall layer by clamping positions, not by a \
+             pressure force, so its pressure is not a hydrostatic one (slope 1.87 with the seed's \
+             solver, 0.88 with WCSPH, full resolution)."
+        }
+        ("hydrostatic", _, _) if metric.ends_with("wall layer") => {
+            "Fluid particles within a support radius of a side wall, where the pressure rises \
+             faster than rho_0 g d (the interior, the target, meets it). The walls (boundary \
+             particles, or DFSPH's half spaces on planes) enter the pressure force with the fluid \
+             particle's own pressure mirrored (Akinci et al. 2012, as BK17 and SPlisHSPlasH \
+             do), which carries no vertical \
+             gradient, so a first-layer particle's weight is held by its fluid neighbours alone: \
+             their vertical moment sum V_j (y_j - y_i) dW/dy is 0.667 in the first layer and \
+             0.999 in the second (DFSPH, full resolution, after 3 s), so the first layer's \
+             pressure grows 1.5 times as fast and the band of two layers fits 1.28. The wall \
+             feels the column's weight all the same (the force is antisymmetric). Extrapolating \
+             the pressure to the boundary samples (Band et al. 2018) would remove it; not built."
+        }
         ("hydrostatic", "muller2003", _) if metric.starts_with("pressure gradient") => {
             "The seed's symmetric force -sum m_j (p_i + p_j) / (2 rho_j) grad W estimates only half of \
              grad p: the p_i half sums to p_i sum V_j grad W_ij, which vanishes inside the fluid, and \
              the p_j half is 0.95 grad p / 2 (the spiky gradient's consistency on a lattice with \
              h = 2 s, computed: 0.947). At rest the equation-of-state pressure therefore grows at \
-             about 2.1 rho_0 g; the walls change where the column rests and so the measured slope \
-             (1.6 on planes; on particle walls 1.8 with the fluid's friction mu_b = 5 Pa s and 3.7 \
-             with mu_b = 1 Pa s). The seed's method is kept as it is; WCSPH and DFSPH use consistent forms."
+             about 2.1 rho_0 g (measured in the interior: 2.19 at the quick and the full resolution on \
+             particle walls, 2.09 on planes at the full one). The seed's method is kept as it is; \
+             WCSPH and DFSPH use consistent forms."
         }
         ("hydrostatic", "wcsph", "planes") if metric.starts_with("pressure gradient") => {
             "Plane walls hold the column by clamping positions, not by pressure, so the bottom \
-             layers carry less pressure and the fitted slope is low (0.83); with particle walls \
-             it is 1.07, within the target."
-        }
-        ("hydrostatic", "dfsph", _) if metric.starts_with("pressure gradient") => {
-            "DFSPH's pressure is the density solve's full pressure (warm-started, time-averaged \
-             over the last quarter of the settling), but the solve stops at its density \
-             tolerance, which fixes the pressure only loosely: at the quick resolution (12 \
-             layers) the profile is 1.05-1.15 rho_0 g d in the interior, and the slope of a \
-             short fit moves with it. The full resolution is the measurement that counts."
+             layers carry less pressure and the fitted slope is low (0.94 at the full resolution); \
+             with particle walls it is 0.984, within the target."
         }
         ("dam_break", "muller2003", _) => {
             "The seed's front starts late (Z <= 1 until T = 0.4 on particle walls, 0.6 on planes) \
@@ -276,18 +287,27 @@ fn run_until(
 }
 
 /// Hydrostatic column: pressure against depth after settling, against $p = \rho_0 g d$,
-/// and the average density error (WCSPH target 1 %, DFSPH 0.1 %).
+/// and the average density error (WCSPH target 1 %, DFSPH 0.1 %). The slope is fitted to
+/// the particles more than a support radius from the side walls (the interior); the wall
+/// layer's is reported apart (see [`known_deviation`]: with the mirrored wall pressure the
+/// first layer's pressure gradient carries its weight with two thirds of the fluid's
+/// moment, so it rises 1.5 times as fast).
 pub fn hydrostatic(
     solver: PressureSolver,
     resolution: Resolution,
     walls: WallModel,
     threads: Threads,
 ) -> CaseReport {
-    let (spacing, settle) = match resolution {
-        Resolution::Quick => (0.025, 1.0),
-        Resolution::Full => (0.0125, 2.0),
+    // The column's pressure breathes with its slowest modes (a single step's interior slope
+    // spans 0.82-1.14 at the full resolution): the profile is averaged over the second half
+    // of a 3 s settling, long enough for the mean to hold within 1 % (1.5-3 s: 0.996;
+    // 2-3 s: 1.000; 1-4 s: 1.005, DFSPH on particle walls).
+    let (spacing, settle, start, slope_tolerance) = match resolution {
+        Resolution::Quick => (0.025, 1.0, 0.75, 0.15),
+        Resolution::Full => (0.0125, 3.0, 0.5, 0.02),
     };
     let height = 0.3;
+    let half_width = 0.2;
     let text = format!(
         "version = 1\n[simulation]\nparticle_spacing = {spacing}\ntime_step = 4e-4\n[material]\nstiffness = 1000.0\n\
          viscosity = 5.0\n{}[container]\nsize = 0.4\nrestitution = 0.1\n\
@@ -299,21 +319,30 @@ pub fn hydrostatic(
     let g = 9.81;
     let rho_0 = 1000.0;
     let bins = 10;
+    let h = sim.params().support_radius as f64;
     // Pressure against depth below the free surface (the mean height of the top layer),
-    // binned and averaged over every step of the last quarter of the settling time: the
-    // solvers' per-step pressure carries noise (DFSPH's is determined only up to its
-    // density tolerance), the hydrostatic profile is its mean.
-    let mut sum = vec![(0.0f64, 0usize); bins];
+    // binned and averaged over every step of the averaging window, for the interior and for
+    // the wall layer (within a support radius of a side wall): the solvers' per-step
+    // pressure carries noise (DFSPH's is determined only up to its density tolerance), the
+    // hydrostatic profile is its mean.
+    let mut interior_sum = vec![(0.0f64, 0usize); bins];
+    let mut wall_sum = vec![(0.0f64, 0usize); bins];
     let mut accumulate = |sim: &dyn Backend| {
         let frame = sim.frame();
         let ys: Vec<f32> = frame.positions.iter().map(|p| p[1]).collect();
         let mut sorted = ys.clone();
         sorted.sort_by(f32::total_cmp);
         let surface = sorted[(0.995 * (sorted.len() - 1) as f64) as usize] as f64 + 0.5 * spacing;
-        for (k, &y) in ys.iter().enumerate() {
-            let depth = surface - y as f64;
+        for (k, x) in frame.positions.iter().enumerate() {
+            let depth = surface - x[1] as f64;
+            let to_wall = half_width - (x[0].abs().max(x[2].abs()) as f64);
             let b = ((depth / height) * bins as f64).floor();
             if (0.0..bins as f64).contains(&b) {
+                let sum = if to_wall > h {
+                    &mut interior_sum
+                } else {
+                    &mut wall_sum
+                };
                 sum[b as usize].0 += frame.pressures[k] as f64;
                 sum[b as usize].1 += 1;
             }
@@ -324,7 +353,7 @@ pub fn hydrostatic(
         if s.time() > 0.5 * settle {
             avg_error.push(s.last_report().average_density_error as f64);
         }
-        if s.time() > 0.75 * settle {
+        if s.time() > start * settle {
             accumulate(s);
         }
     });
@@ -333,34 +362,32 @@ pub fn hydrostatic(
         out.failure = Some(e.to_string());
         return out;
     }
-    let mut simulated = Vec::new();
-    let mut reference = Vec::new();
-    for (b, &(s, c)) in sum.iter().enumerate() {
-        if c > 0 {
-            let d = (b as f64 + 0.5) / bins as f64 * height;
-            simulated.push((d, s / c as f64));
-            reference.push((d, rho_0 * g * d));
-        }
-    }
+    let profile = |sum: &[(f64, usize)]| -> Vec<(f64, f64)> {
+        sum.iter()
+            .enumerate()
+            .filter(|(_, (_, c))| *c > 0)
+            .map(|(b, &(s, c))| ((b as f64 + 0.5) / bins as f64 * height, s / c as f64))
+            .collect()
+    };
+    let interior = profile(&interior_sum);
+    let wall_layer = profile(&wall_sum);
+    let reference: Vec<(f64, f64)> = interior.iter().map(|&(d, _)| (d, rho_0 * g * d)).collect();
     // Least-squares slope of p against depth (with an intercept: the free-surface layer
     // below rest density carries no pressure, which shifts the line by about a spacing),
-    // over the interior bins: the top bin holds the surface layer, and the bottom layers
-    // are affected by the floor.
-    let interior: Vec<&(f64, f64)> = simulated
-        .iter()
-        .filter(|(d, _)| *d > 0.1 * height && *d < 0.8 * height)
-        .collect();
-    let count = interior.len().max(1) as f64;
-    let mean_d = interior.iter().map(|(d, _)| d).sum::<f64>() / count;
-    let mean_p = interior.iter().map(|(_, p)| p).sum::<f64>() / count;
-    let slope = interior
-        .iter()
-        .map(|(d, p)| (d - mean_d) * (p - mean_p))
-        .sum::<f64>()
-        / interior
+    // over the bins below the surface layer and above the floor's.
+    let slope = |profile: &[(f64, f64)]| -> f64 {
+        let fit: Vec<&(f64, f64)> = profile
             .iter()
-            .map(|(d, _)| (d - mean_d).powi(2))
-            .sum::<f64>();
+            .filter(|(d, _)| *d > 0.1 * height && *d < 0.8 * height)
+            .collect();
+        let count = fit.len().max(1) as f64;
+        let mean_d = fit.iter().map(|(d, _)| d).sum::<f64>() / count;
+        let mean_p = fit.iter().map(|(_, p)| p).sum::<f64>() / count;
+        fit.iter()
+            .map(|(d, p)| (d - mean_d) * (p - mean_p))
+            .sum::<f64>()
+            / fit.iter().map(|(d, _)| (d - mean_d).powi(2)).sum::<f64>()
+    };
     let mean_error = avg_error.iter().sum::<f64>() / avg_error.len().max(1) as f64;
     let density_target = match solver {
         PressureSolver::Dfsph => 1e-3,
@@ -369,10 +396,16 @@ pub fn hydrostatic(
     };
     out.metrics = vec![
         Metric {
-            name: "pressure gradient / (rho_0 g)".into(),
-            value: slope / (rho_0 * g),
+            name: "pressure gradient / (rho_0 g), interior".into(),
+            value: slope(&interior) / (rho_0 * g),
             reference: Some(1.0),
-            tolerance: Some(0.15),
+            tolerance: Some(slope_tolerance),
+        },
+        Metric {
+            name: "pressure gradient / (rho_0 g), wall layer".into(),
+            value: slope(&wall_layer) / (rho_0 * g),
+            reference: Some(1.0),
+            tolerance: None,
         },
         Metric {
             name: "average density error (second half)".into(),
@@ -384,9 +417,16 @@ pub fn hydrostatic(
     out.series.push(Series {
         name: "hydrostatic_pressure".into(),
         x_label: "depth (m)".into(),
-        y_label: "pressure (Pa)".into(),
-        simulated,
+        y_label: "pressure (Pa), interior".into(),
+        simulated: interior,
         reference,
+    });
+    out.series.push(Series {
+        name: "hydrostatic_pressure_wall_layer".into(),
+        x_label: "depth (m)".into(),
+        y_label: "pressure (Pa), within h of a side wall".into(),
+        simulated: wall_layer.clone(),
+        reference: wall_layer.iter().map(|&(d, _)| (d, rho_0 * g * d)).collect(),
     });
     out
 }

@@ -27,8 +27,9 @@ fn metric(case: &str, solver: PressureSolver, name: &str) -> f64 {
 #[test]
 fn dfsph_keeps_a_resting_column_at_its_density_tolerance_and_hydrostatic_pressure() {
     // Targets (validation-data.md): the solver's tolerance, 0.1 % average compression, and
-    // the pressure in the frames against rho_0 g d within the case's 15 % (1.08 at this
-    // resolution; the first DFSPH wrote a per-step correction with a slope of 0.05).
+    // the pressure in the frames against rho_0 g d in the interior within the quick case's
+    // 15 % (0.976 at this resolution, 1.003 at the full one where the target is 2 %; the
+    // first DFSPH wrote a per-step correction with a slope of 0.05).
     let r = run_case(
         "hydrostatic",
         PressureSolver::Dfsph,

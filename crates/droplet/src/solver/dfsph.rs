@@ -10,7 +10,8 @@
 //! Both solves iterate on the pressure itself, $q_i = p_i/\rho_i^2$ (BK17's
 //! $\kappa_i/\rho_i$), by relaxed Jacobi with $q_i \ge 0$ ([`jacobi_solve`]), start from
 //! half the previous step's pressure (warm start, BK17 sec. 4.3) and apply the final
-//! pressure once. The pressure written to frames is $\rho_i^2 q_i$ of the density solve:
+//! pressure once. The pressure written to frames is $\rho_i^2 (q_i + q^v_i \Delta t_v/\Delta t)$,
+//! both solves' pressures as the one pressure of the step (the engine's DFSPH sub-step):
 //! the full pressure, hydrostatic in a resting column. (The first version applied each
 //! iteration's $\kappa$ at once, unrelaxed and without a warm start: its pressure output
 //! was a per-step correction about a tenth of the hydrostatic one.)

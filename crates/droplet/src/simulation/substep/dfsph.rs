@@ -22,6 +22,8 @@ pub(in crate::simulation) struct Dfsph {
 impl SubStep for Dfsph {
     fn advance(&mut self, sim: &mut Simulation) -> Result<StepReport, BlowUp> {
         sim.timed(Stage::Density, Simulation::compute_densities);
+        // The divergence solve runs on the last step's time step.
+        let divergence_dt = sim.params.time_step;
         let divergence = sim.timed(Stage::PressureSolve, |s| {
             solve_divergence(s, &mut self.scratch)
         });
@@ -30,7 +32,7 @@ impl SubStep for Dfsph {
         sim.timed(Stage::SurfaceTension, Simulation::compute_surface_forces);
         sim.timed(Stage::Forces, Simulation::compute_accelerations);
         let density = sim.timed(Stage::PressureSolve, |s| {
-            solve_density(s, &mut self.scratch)
+            solve_density(s, &mut self.scratch, divergence_dt)
         });
         sim.timed(Stage::Integration, |s| {
             s.integrate(Some(density), Some(divergence))
@@ -76,9 +78,21 @@ fn solve_divergence(sim: &mut Simulation, scratch: &mut DfsphScratch) -> SolveRe
 }
 
 /// The constant-density solve on $v^* = v + \Delta t\,a_{non-pressure}$; replaces
-/// `acceleration` by the total one and sets $p_i = \rho_i^2 q_i$.
-fn solve_density(sim: &mut Simulation, scratch: &mut DfsphScratch) -> SolveReport {
+/// `acceleration` by the total one and sets the step's pressure
+/// $p_i = \rho_i^2 (q_i + q^v_i\,\Delta t_v / \Delta t)$: both solves' pressures, the
+/// divergence solve's ($q^v$, applied over its time step $\Delta t_v$, the last step's)
+/// as the pressure that gives the same impulse over this step. Their accelerations are
+/// linear in $q$, so this is the one pressure whose acceleration is the step's whole
+/// pressure acceleration. (In a resting column the divergence solve's share is small: the
+/// fitted interior slope of one frame moved from 0.9721 to 0.9720 $\rho_0 g$ with it; it
+/// counts where that solve carries load, at impacts.)
+fn solve_density(
+    sim: &mut Simulation,
+    scratch: &mut DfsphScratch,
+    divergence_dt: Real,
+) -> SolveReport {
     let dt = sim.params.time_step;
+    let divergence_share = divergence_dt / dt;
     {
         let p = &sim.particles;
         scratch.v_star.clear();
@@ -94,12 +108,17 @@ fn solve_density(sim: &mut Simulation, scratch: &mut DfsphScratch) -> SolveRepor
             scratch
                 .v_star
                 .par_iter()
-                .zip(scratch.pressure_rho2.par_iter()),
+                .zip(
+                    scratch
+                        .pressure_rho2
+                        .par_iter()
+                        .zip(scratch.pressure_rho2_v.par_iter()),
+                ),
         )
         .with_min_len(CHUNK)
-        .for_each(|((a, pressure, v, rho), (v_star, q))| {
+        .for_each(|((a, pressure, v, rho), (v_star, (q, q_v)))| {
             *a = (*v_star - *v) / dt;
-            *pressure = rho * rho * q;
+            *pressure = rho * rho * (q + divergence_share * q_v);
         });
     report
 }
