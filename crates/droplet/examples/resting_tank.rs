@@ -2,10 +2,13 @@
 //! (spacing 0.02 m, h = 0.04 m), particle walls, a fixed time step, then the r.m.s. and
 //! max speed and the density error every 0.25 s (`EVERY=K`: every K steps).
 //! `cargo run --release -p droplet --example resting_tank -- SOLVER MU [DT] [DURATION]`
-//! (MU in Pa s; `VISCOSITY_KERNEL=muller2003` or another model instead of the solver's default);
+//! (MU in Pa s; `VISCOSITY_KERNEL=muller2003` or another model instead of the solver's default;
+//! `SOLVER_KEYS='density_tolerance = 1e-4'` adds keys to `[solver]`);
 //! `peers/resting_tank.sh` runs it next to SPlisHSPlasH. `WHERE=1` adds where
 //! the particles compressed by more than 5 % are (distance to the nearest wall, 1 cm
 //! bins) and how many particle pairs are closer than 0.2, 0.4, 0.6, 0.8 spacings (pairing).
+//! `SCALES=1` splits the r.m.s. speed into the flow's (the mean velocity of 8 cm cells) and
+//! the particles' own (about that mean), and gives the top 4 cm's and the rest's.
 use droplet::Real;
 
 fn main() {
@@ -18,6 +21,8 @@ fn main() {
     let viscosity_kernel = std::env::var("VISCOSITY_KERNEL")
         .map(|k| format!("viscosity_kernel = \"{k}\"\n"))
         .unwrap_or_default();
+    // More `[solver]` keys, e.g. `SOLVER_KEYS='density_tolerance = 1e-4'`.
+    let solver_keys = std::env::var("SOLVER_KEYS").unwrap_or_default();
     let text = format!(
         r#"version = 1
 name = "resting tank"
@@ -34,6 +39,7 @@ viscosity = {viscosity}
 pressure = "{solver}"
 adaptive_time_step = false
 sound_speed = 18.7
+{solver_keys}
 [boundary]
 walls = "particles"
 [container]
@@ -87,6 +93,43 @@ max = [0.23, 0.01, 0.23]
                     }
                 }
                 print!("pairs closer than 0.2/0.4/0.6/0.8 spacings {close:?} ");
+            }
+            if std::env::var("SCALES").is_ok() {
+                let x = sim.positions();
+                let cell = |p: &glam::Vec3A| {
+                    let c = ((*p + glam::Vec3A::splat(0.25)) / 0.08).floor();
+                    (c.x.clamp(0.0, 6.0) as usize) * 49
+                        + (c.y.clamp(0.0, 6.0) as usize) * 7
+                        + c.z.clamp(0.0, 6.0) as usize
+                };
+                let mut sum = vec![(glam::Vec3A::ZERO, 0usize); 343];
+                for (p, u) in x.iter().zip(v) {
+                    let s = &mut sum[cell(p)];
+                    s.0 += *u;
+                    s.1 += 1;
+                }
+                let top = x.iter().map(|p| p.y).fold(Real::MIN, Real::max) - 0.04;
+                let (mut flow, mut own, mut upper, mut n_upper, mut lower) = (0.0, 0.0, 0.0, 0, 0.0);
+                for (p, u) in x.iter().zip(v) {
+                    let s = &sum[cell(p)];
+                    let mean = s.0 / s.1 as Real;
+                    flow += mean.length_squared() as f64;
+                    own += (*u - mean).length_squared() as f64;
+                    if p.y > top {
+                        upper += u.length_squared() as f64;
+                        n_upper += 1;
+                    } else {
+                        lower += u.length_squared() as f64;
+                    }
+                }
+                let n = x.len() as f64;
+                print!(
+                    "flow {:.4} own {:.4} top4cm {:.4} ({n_upper}) below {:.4} ",
+                    (flow / n).sqrt(),
+                    (own / n).sqrt(),
+                    (upper / n_upper.max(1) as f64).sqrt(),
+                    (lower / (n - n_upper as f64).max(1.0)).sqrt()
+                );
             }
             println!(
                 "t {:.2} rms {:.4} max {:.3} mean_rho_err {:+.3}% max_err {:.2}% iters {:?} com_y {:.4}",
