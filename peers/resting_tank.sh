@@ -15,13 +15,20 @@
 # pysplishsplash (python3 -m venv peers/.venv && peers/.venv/bin/pip install
 # pysplishsplash==2.19.0).
 #
-# usage: peers/resting_tank.sh [NU...]   (default: 0 0.001 0.01)
+# FILLED=1 runs the same water filling the box from wall to wall (x, z in [-0.25, 0.25],
+# y in [-0.25, -0.03], 25 x 11 x 25 = 6,875 particles): the issue's block has a 3 cm gap to
+# each side wall and slumps into it at the start, so its first second is a small dam break.
+#
+# usage: [FILLED=1] peers/resting_tank.sh [NU...]   (default: 0 0.001 0.01)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 NUS=("$@")
 [ ${#NUS[@]} -eq 0 ] && NUS=(0 0.001 0.01)
 DURATION=${DURATION:-2}
 DT=1e-3
+FILLED=${FILLED:-0}
+FILLED_FLAG=()
+[ "$FILLED" = 1 ] && FILLED_FLAG=(--filled)
 DROPLET=${DROPLET:-./target/release/examples/resting_tank}
 OUT=${OUT:-peers/results-resting_tank.jsonl}
 RUN=$(date -u +%Y-%m-%dT%H:%M:%SZ)
@@ -36,7 +43,7 @@ BUILD=$(sha256sum "$TMP/resting_tank" | cut -c1-12)
 droplet_json() { # nu mu build
   python3 -c '
 import json, sys
-nu, mu, build = float(sys.argv[1]), float(sys.argv[2]), sys.argv[3]
+nu, mu, build, filled = float(sys.argv[1]), float(sys.argv[2]), sys.argv[3], sys.argv[4] == "1"
 for line in sys.stdin:
     w = line.split()
     if "t" not in w or "rms" not in w:
@@ -46,8 +53,8 @@ for line in sys.stdin:
                       "rms": get("rms"), "max": get("max"),
                       "mean_rho_err_pct": get("mean_rho_err"),
                       "max_rho_err_pct": get("max_err"), "com_y": get("com_y"),
-                      "build_sha256": build}))
-' "$1" "$2" "$3"
+                      "build_sha256": build, "filled": filled}))
+' "$1" "$2" "$3" "$FILLED"
 }
 
 for nu in "${NUS[@]}"; do
@@ -55,9 +62,9 @@ for nu in "${NUS[@]}"; do
   echo "nu = $nu m^2/s (mu = $mu Pa s): SPlisHSPlasH ..." >&2
   OMP_NUM_THREADS=2 LD_PRELOAD=/lib/x86_64-linux-gnu/libGLdispatch.so.0 \
     peers/.venv/bin/python peers/splishsplash/resting_tank.py \
-    --nu "$nu" --duration $DURATION --dt $DT 2>/dev/null | grep '^{' >>"$TMP/rows"
+    --nu "$nu" --duration $DURATION --dt $DT "${FILLED_FLAG[@]}" 2>/dev/null | grep '^{' >>"$TMP/rows"
   echo "nu = $nu m^2/s (mu = $mu Pa s): Droplet ..." >&2
-  "$TMP/resting_tank" dfsph "$mu" $DT $DURATION | droplet_json "$nu" "$mu" "$BUILD" >>"$TMP/rows"
+  FILLED=$FILLED "$TMP/resting_tank" dfsph "$mu" $DT $DURATION | droplet_json "$nu" "$mu" "$BUILD" >>"$TMP/rows"
 done
 
 python3 - "$TMP/rows" "$OUT" "$RUN" "$DURATION" <<'EOF'

@@ -29,12 +29,14 @@ import common
 
 SPACING = 0.02
 FLUID = ([-0.23, -0.25, -0.23], [0.23, 0.01, 0.23])  # Droplet's [[fluid]] box
+# --filled: the same water from wall to wall (25 x 11 x 25), as FILLED=1 in Droplet's example
+FILLED = ([-0.25, -0.25, -0.25], [0.25, -0.03, 0.25])
 BOX = 0.5
 RHO_0 = 1000.0
 
 
-def make_scene(nu, dt):
-    block, counts, first = common.lattice_fluid_block(*FLUID, SPACING)  # 23, 13, 23
+def make_scene(nu, dt, fluid=FLUID):
+    block, counts, first = common.lattice_fluid_block(*fluid, SPACING)  # 23, 13, 23
     wall = BOX + SPACING  # box.obj is the unit cube: faces at +-(0.25 + 0.01) m
     scene = {
         "Configuration": common.configuration(
@@ -66,8 +68,11 @@ def main():
     ap.add_argument("--duration", type=float, default=2.0)
     ap.add_argument("--dt", type=float, default=1e-3)
     ap.add_argument("--every", type=float, default=0.25, help="sample interval (s)")
+    ap.add_argument("--filled", action="store_true",
+                    help="water from wall to wall (0.5 x 0.22 x 0.5 m) instead of the "
+                         "0.46 x 0.26 x 0.46 m block that slumps into its 3 cm gaps")
     args = ap.parse_args()
-    scene, counts, first = make_scene(args.nu, args.dt)
+    scene, counts, first = make_scene(args.nu, args.dt, FILLED if args.filled else FLUID)
 
     import pysplishsplash as sph  # after the argument check: the import is slow
 
@@ -85,7 +90,8 @@ def main():
         iterations.add()
         if k % every == 0 or k == steps:
             # t from the step count: SPlisHSPlasH's float32 clock drifts (2.00004 s)
-            row = {"code": "splishsplash", "nu": args.nu, "t": round(k * args.dt, 9)}
+            row = {"code": "splishsplash", "nu": args.nu, "t": round(k * args.dt, 9),
+                   "filled": args.filled}
             row.update(measure(fluid, n))
             print(json.dumps(row))
             sys.stdout.flush()

@@ -21,6 +21,14 @@ fn main() {
     let viscosity_kernel = std::env::var("VISCOSITY_KERNEL")
         .map(|k| format!("viscosity_kernel = \"{k}\"\n"))
         .unwrap_or_default();
+    // `FILLED=1`: the same water filling the box from wall to wall (25 x 11 x 25 particles,
+    // 0.5 x 0.22 x 0.5 m) instead of the issue's 0.46 x 0.26 x 0.46 m block, whose 3 cm gap
+    // to each side wall makes it slump at the start.
+    let (lo, hi) = if std::env::var("FILLED").is_ok_and(|v| v == "1") {
+        ("[-0.25, -0.25, -0.25]", "[0.25, -0.03, 0.25]")
+    } else {
+        ("[-0.23, -0.25, -0.23]", "[0.23, 0.01, 0.23]")
+    };
     // More `[solver]` keys, e.g. `SOLVER_KEYS='density_tolerance = 1e-4'`.
     let solver_keys = std::env::var("SOLVER_KEYS").unwrap_or_default();
     let text = format!(
@@ -49,8 +57,8 @@ mode = "fixed"
 vector = [0.0, -9.81, 0.0]
 [[fluid]]
 shape = "box"
-min = [-0.23, -0.25, -0.23]
-max = [0.23, 0.01, 0.23]
+min = {lo}
+max = {hi}
 "#
     );
     let scene = droplet::Scene::parse_in(&text, "resting tank", std::path::Path::new(".")).unwrap();
