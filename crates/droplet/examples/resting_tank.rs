@@ -8,7 +8,8 @@
 //! the particles compressed by more than 5 % are (distance to the nearest wall, 1 cm
 //! bins) and how many particle pairs are closer than 0.2, 0.4, 0.6, 0.8 spacings (pairing).
 //! `SCALES=1` splits the r.m.s. speed into the flow's (the mean velocity of 8 cm cells) and
-//! the particles' own (about that mean), and gives the top 4 cm's and the rest's.
+//! the particles' own (about that mean), and gives the top 4 cm's and the rest's, and the
+//! mean density error below the top 4 cm.
 use droplet::Real;
 
 fn main() {
@@ -131,6 +132,16 @@ max = {hi}
                     }
                 }
                 let n = x.len() as f64;
+                // Mean density error of the particles below the top 4 cm (no free surface
+                // within a support radius).
+                let (mut bulk, mut n_bulk) = (0.0f64, 0usize);
+                for (p, &r) in x.iter().zip(rho) {
+                    if p.y <= top {
+                        bulk += (r / rho_0 - 1.0) as f64;
+                        n_bulk += 1;
+                    }
+                }
+                print!("bulk_rho_err {:+.3}% ", 100.0 * bulk / n_bulk.max(1) as f64);
                 print!(
                     "flow {:.4} own {:.4} top4cm {:.4} ({n_upper}) below {:.4} ",
                     (flow / n).sqrt(),
