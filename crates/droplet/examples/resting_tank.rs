@@ -118,7 +118,8 @@ max = {hi}
                     s.1 += 1;
                 }
                 let top = x.iter().map(|p| p.y).fold(Real::MIN, Real::max) - 0.04;
-                let (mut flow, mut own, mut upper, mut n_upper, mut lower) = (0.0, 0.0, 0.0, 0, 0.0);
+                let (mut flow, mut own, mut upper, mut n_upper, mut lower) =
+                    (0.0, 0.0, 0.0, 0, 0.0);
                 for (p, u) in x.iter().zip(v) {
                     let s = &sum[cell(p)];
                     let mean = s.0 / s.1 as Real;

@@ -426,7 +426,10 @@ pub fn hydrostatic(
         x_label: "depth (m)".into(),
         y_label: "pressure (Pa), within h of a side wall".into(),
         simulated: wall_layer.clone(),
-        reference: wall_layer.iter().map(|&(d, _)| (d, rho_0 * g * d)).collect(),
+        reference: wall_layer
+            .iter()
+            .map(|&(d, _)| (d, rho_0 * g * d))
+            .collect(),
     });
     out
 }

@@ -105,15 +105,12 @@ fn solve_density(
     (&mut p.acceleration, &mut p.pressure, &p.v, &p.density)
         .into_par_iter()
         .zip(
-            scratch
-                .v_star
-                .par_iter()
-                .zip(
-                    scratch
-                        .pressure_rho2
-                        .par_iter()
-                        .zip(scratch.pressure_rho2_v.par_iter()),
-                ),
+            scratch.v_star.par_iter().zip(
+                scratch
+                    .pressure_rho2
+                    .par_iter()
+                    .zip(scratch.pressure_rho2_v.par_iter()),
+            ),
         )
         .with_min_len(CHUNK)
         .for_each(|((a, pressure, v, rho), (v_star, (q, q_v)))| {
