@@ -340,7 +340,11 @@ test('reset restores the initial state', { timeout: 60000 }, async () => {
     return h.slice(mark).find((x) => x.generation > s0.generation);
   }, 'a state after the R key reset');
   const s = await state();
-  assert.ok(first.step <= 1, `the first state after reset should be at step ~0, got ${first.step}`);
+  // The server sends each client the latest state and drops the ones it missed, so a page
+  // on a loaded machine may first see the reset simulation some steps in (50 seen once).
+  // At 1e-4 s per step, 400 steps drop the ball 8 mm, which the centre-of-mass check
+  // below still accepts; that check is what tells a reset from a run that went on.
+  assert.ok(first.step <= 400, `the first state after reset should be near step 0, got ${first.step}`);
   assert.ok(Math.abs(first.com[1] - START_Y) < 0.01, `com y back at ${START_Y}: ${first.com[1]}`);
   assert.ok(Math.abs(first.com[0]) < 0.01 && Math.abs(first.com[2]) < 0.01, `com x, z back at 0: ${first.com}`);
   assert.ok(angle(s.box.quaternion) < 1e-4, `box upright again: ${s.box.quaternion}`);
