@@ -16,13 +16,19 @@ use crate::solver::PressureSolver;
 use crate::surface::SurfaceTensionMethod;
 use glam::{Quat, Vec3A, Vec4};
 
-/// Which backend to build.
+/// Which backend to build (with the `clap` feature a `clap::ValueEnum`, whose help the
+/// variants' docs are).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[non_exhaustive]
 pub enum BackendKind {
-    /// The CPU engine ([`CpuBackend`]).
+    /// The CPU engine: every method, multi-threaded.
     #[default]
     Cpu,
+    /// The wgpu compute backend (crate `droplet-gpu`): the seed's method and WCSPH with
+    /// reflecting box walls; this crate cannot build it (the GPU crate depends on this
+    /// one): front ends call `droplet_gpu::build`.
+    Gpu,
 }
 
 impl BackendKind {
@@ -30,6 +36,7 @@ impl BackendKind {
     pub fn name(self) -> &'static str {
         match self {
             Self::Cpu => "cpu",
+            Self::Gpu => "gpu",
         }
     }
 }
@@ -70,6 +77,21 @@ pub struct Capabilities {
 }
 
 impl Capabilities {
+    /// What a backend outside this crate implements (the struct is `non_exhaustive`).
+    pub fn new(
+        pressure_solvers: Vec<PressureSolver>,
+        surface_tension_methods: Vec<SurfaceTensionMethod>,
+        wall_models: Vec<WallModel>,
+        obstacles: bool,
+    ) -> Self {
+        Self {
+            pressure_solvers,
+            surface_tension_methods,
+            wall_models,
+            obstacles,
+        }
+    }
+
     /// Refuses `params` (and the walls and obstacles of a setup) with an error naming what
     /// is not supported.
     pub fn check(
@@ -222,6 +244,12 @@ pub fn build(
 ) -> Result<Box<dyn Backend>, BuildError> {
     match kind {
         BackendKind::Cpu => Ok(Box::new(CpuBackend::new(setup, threads)?)),
+        BackendKind::Gpu => Err(BuildError::Backend {
+            backend: "gpu",
+            message: "the GPU backend lives in the droplet-gpu crate: build it with \
+                      droplet_gpu::build"
+                .into(),
+        }),
     }
 }
 

@@ -104,6 +104,14 @@ pub enum BuildError {
     /// The setup is inconsistent (e.g. a different number of positions and velocities).
     #[error("invalid setup: {0}")]
     InvalidSetup(String),
+    /// The backend could not start (no GPU adapter, device limits, ...).
+    #[error("the {backend} backend could not be built: {message}")]
+    Backend {
+        /// Backend name.
+        backend: &'static str,
+        /// What went wrong.
+        message: String,
+    },
     /// The worker threads could not be started.
     #[error("could not start {threads} worker threads: {message}")]
     Threads {

@@ -1,0 +1,346 @@
+//! The GPU backend against the CPU backend on small scenes (issue 17's parity list). They
+//! need a wgpu adapter: here Mesa's lavapipe (a Vulkan driver that runs on the CPU), which
+//! `scripts/test.sh` installs. Without an adapter each test prints why it skips, unless
+//! `DROPLET_REQUIRE_GPU_ADAPTER=1` (set by `scripts/test.sh`), which makes a missing
+//! adapter a failure.
+//!
+//! The two backends sum the same terms in another order (the GPU searches 27 cells of its
+//! own grid, the CPU its neighbour lists; f32 both), so states agree to round-off at first
+//! and then drift apart as far as the dynamics amplify round-off. Each tolerance below
+//! says why it is what it is.
+
+use droplet::backend::{Backend, BackendKind, Threads};
+use droplet::{BuildError, Scene, Setup};
+use droplet_gpu::GpuBackend;
+use glam::Vec3A;
+
+fn setup(toml: &str) -> Setup {
+    Scene::from_toml_str(toml, "(test)")
+        .expect("scene parses")
+        .resolve()
+        .expect("scene resolves")
+}
+
+/// The GPU backend, or `None` (with the reason printed) where no adapter exists and the
+/// environment does not require one.
+fn gpu(setup: Setup) -> Option<GpuBackend> {
+    match GpuBackend::new(setup) {
+        Ok(b) => Some(b),
+        Err(e @ BuildError::Backend { .. }) => {
+            if std::env::var("DROPLET_REQUIRE_GPU_ADAPTER").as_deref() == Ok("1") {
+                panic!("DROPLET_REQUIRE_GPU_ADAPTER=1 but the GPU backend did not start: {e}");
+            }
+            eprintln!(
+                "skipped: no GPU backend here ({e}); set DROPLET_REQUIRE_GPU_ADAPTER=1 to fail instead"
+            );
+            None
+        }
+        Err(e) => panic!("the GPU backend refused a supported scene: {e}"),
+    }
+}
+
+fn cpu(setup: Setup) -> Box<dyn Backend> {
+    droplet::backend::build(setup, BackendKind::Cpu, Threads::Count(2)).expect("CPU builds")
+}
+
+fn v3(a: [f32; 3]) -> Vec3A {
+    Vec3A::from(a)
+}
+
+/// A water column at rest in a box, the seed's method: 8 x 12 x 8 = 768 particles.
+const COLUMN: &str = "version = 1\n[simulation]\nparticle_spacing = 0.02\ntime_step = 4e-4\n\
+    [material]\nviscosity = 5.0\n[container]\nsize = 0.4\nrestitution = 0.3\n\
+    [[fluid]]\nshape = \"box\"\nmin = [-0.2, -0.2, -0.2]\nmax = [-0.04, 0.04, -0.04]\n";
+
+/// A layer of water 16 cm deep on the floor of a 20 cm box, wall to wall, the seed's
+/// method: 10 x 8 x 10 = 800 particles.
+const LAYER: &str = "version = 1\n[simulation]\nparticle_spacing = 0.02\ntime_step = 4e-4\n\
+    [material]\nviscosity = 5.0\n[container]\nsize = 0.2\nrestitution = 0.3\n\
+    [[fluid]]\nshape = \"box\"\nmin = [-0.1, -0.1, -0.1]\nmax = [0.1, 0.06, 0.1]\n";
+
+/// A cube of fluid without gravity under the seed's colour field: 10^3 = 1000 particles.
+const BLOB: &str = "version = 1\n[simulation]\nparticle_spacing = 0.01\nsupport_radius = 0.02\n\
+    time_step = 5e-4\n[material]\nstiffness = 100.0\nviscosity = 10.0\nsurface_tension = 1.0\n\
+    surface_tension_method = \"color_field\"\nsurface_threshold = 15.0\n\
+    [container]\nsize = 0.6\nrestitution = 0.5\n[gravity]\nmode = \"off\"\n\
+    [[fluid]]\nshape = \"box\"\nmin = [-0.05, -0.05, -0.05]\nmax = [0.05, 0.05, 0.05]\n";
+
+#[test]
+fn the_particle_count_and_ids_survive_the_sort() {
+    let s = setup(COLUMN);
+    let initial = s.positions.clone();
+    let Some(mut g) = gpu(s) else { return };
+    // Before any step the GPU has sorted the particles once: frame() must undo it exactly.
+    let f = g.frame();
+    assert_eq!(f.positions.len(), initial.len());
+    for (id, x) in initial.iter().enumerate() {
+        assert_eq!(
+            v3(f.positions[id]),
+            *x,
+            "particle {id} moved or was mislabelled"
+        );
+    }
+    for _ in 0..20 {
+        g.step().unwrap();
+    }
+    let f = g.frame();
+    assert_eq!(g.len(), initial.len());
+    assert_eq!(f.positions.len(), initial.len());
+    // Every id appears once: after 20 steps of a resting column each particle is still
+    // within a spacing (0.02 m) of where it started.
+    for (id, x) in initial.iter().enumerate() {
+        let moved = (v3(f.positions[id]) - *x).length();
+        assert!(
+            moved < 0.02,
+            "particle {id} moved {moved} m in 20 steps of a resting column"
+        );
+    }
+}
+
+/// Per step, the density of every particle of the column against the CPU's, by id.
+#[test]
+fn lattice_densities_match_the_cpu_every_step() {
+    let s = setup(COLUMN);
+    let mut c = cpu(s.clone());
+    let Some(mut g) = gpu(s) else { return };
+    let mut worst = 0.0f32;
+    for step in 0..=100 {
+        if step > 0 {
+            c.step().unwrap();
+            g.step().unwrap();
+        }
+        let (fc, fg) = (c.frame(), g.frame());
+        for (id, (rc, rg)) in fc.densities.iter().zip(&fg.densities).enumerate() {
+            let rel = (rc - rg).abs() / rc;
+            worst = worst.max(rel);
+            // Step 0 is one density pass on identical positions: only the order of ~30 f32
+            // terms differs (relative round-off ~1e-6). Later the positions differ by the
+            // round-off of the steps before; a resting column under a stiff EOS amplifies
+            // it mildly. 1e-4 of rho_0 (0.1 kg/m^3) is 50x what lavapipe shows at step 100.
+            let tolerance = if step == 0 { 1e-5 } else { 1e-4 };
+            assert!(
+                rel < tolerance,
+                "step {step}, particle {id}: density {rg} on the GPU, {rc} on the CPU"
+            );
+        }
+    }
+    eprintln!("largest relative density difference over 100 steps: {worst:.2e}");
+}
+
+/// Momentum, centre of mass and the density-error statistics of a block thrown at a wall
+/// (walls, restitution and gravity at work), step by step.
+#[test]
+fn momentum_centre_of_mass_and_density_errors_match_the_cpu() {
+    let mut s = setup(COLUMN);
+    for v in &mut s.velocities {
+        *v = Vec3A::new(1.5, 0.5, 0.8);
+    }
+    let mut c = cpu(s.clone());
+    let Some(mut g) = gpu(s) else { return };
+    let n = c.len() as f64;
+    let m = c.params().particle_mass as f64;
+    for step in 1..=200 {
+        let (rc, rg) = (c.step().unwrap(), g.step().unwrap());
+        assert_eq!(rc.time_step, rg.time_step);
+        // The statistics of the density pass: the average over 768 particles is smooth,
+        // the maximum is one particle's; the splash against the wall makes both move
+        // fast, so they are compared to 2 % of the CPU's value plus 1e-4 (0.01 % of
+        // rho_0, the size of the round-off's effect on a single density).
+        let close = |a: f32, b: f32| (a - b).abs() <= 0.02 * a.abs() + 1e-4;
+        assert!(
+            close(rc.average_density_error, rg.average_density_error),
+            "step {step}: average density error {} (GPU) vs {} (CPU)",
+            rg.average_density_error,
+            rc.average_density_error
+        );
+        if step <= 100 {
+            assert!(
+                close(rc.max_density_error, rg.max_density_error),
+                "step {step}: max density error {} (GPU) vs {} (CPU)",
+                rg.max_density_error,
+                rc.max_density_error
+            );
+        }
+        if step % 20 == 0 {
+            let (dc, dg) = (c.diagnostics(), g.diagnostics());
+            // Momentum: the scale is the block's initial momentum, m N |v0| (1.8 m/s);
+            // wall hits change it by O(1) of that. 1 % of the scale absorbs the drift of
+            // splash trajectories over 200 steps.
+            let scale = m * n * 1.8;
+            for k in 0..3 {
+                assert!(
+                    (dc.momentum[k] - dg.momentum[k]).abs() < 0.01 * scale,
+                    "step {step}: momentum {:?} (GPU) vs {:?} (CPU)",
+                    dg.momentum,
+                    dc.momentum
+                );
+                // Centre of mass: within a tenth of a spacing (2 mm).
+                assert!(
+                    (dc.center_of_mass[k] - dg.center_of_mass[k]).abs() < 2e-3,
+                    "step {step}: centre of mass {:?} (GPU) vs {:?} (CPU)",
+                    dg.center_of_mass,
+                    dc.center_of_mass
+                );
+            }
+            assert_eq!(dg.particles_outside, 0);
+            // Neighbour counts are integers over the same positions up to round-off.
+            assert!(
+                (dc.average_neighbours - dg.average_neighbours).abs()
+                    < 0.05 * dc.average_neighbours
+            );
+        }
+    }
+}
+
+/// A resting layer settles the same way: its centre of mass and its r.m.s. speed.
+#[test]
+fn a_resting_column_rests_on_both_backends() {
+    let s = setup(LAYER);
+    let mut c = cpu(s.clone());
+    let Some(mut g) = gpu(s) else { return };
+    for _ in 0..300 {
+        c.step().unwrap();
+        g.step().unwrap();
+    }
+    let rms = |b: &dyn Backend| {
+        let f = b.frame();
+        let sum: f64 = f
+            .velocities
+            .iter()
+            .map(|&v| v3(v).length_squared() as f64)
+            .sum();
+        (sum / f.velocities.len() as f64).sqrt()
+    };
+    let (vc, vg) = (rms(c.as_ref()), rms(&g));
+    let (dc, dg) = (c.diagnostics(), g.diagnostics());
+    eprintln!(
+        "r.m.s. speed after 300 steps: GPU {vg} m/s, CPU {vc} m/s; centre of mass {:?} vs {:?}",
+        dg.center_of_mass, dc.center_of_mass
+    );
+    // The layer sinks a little under the EOS' compression and rings: the height of its
+    // centre of mass agrees to 0.1 mm (a two-hundredth of a spacing) on both.
+    assert!(
+        (dc.center_of_mass[1] - dg.center_of_mass[1]).abs() < 1e-4,
+        "{:?} vs {:?}",
+        dg.center_of_mass,
+        dc.center_of_mass
+    );
+    // Both are near rest to the same degree: the r.m.s. speed is well below the 1.8 m/s
+    // of a fall over the layer's height (it still rings at ~0.26 m/s after 0.12 s), on
+    // both, and agrees within 5 % (lavapipe: 1e-4).
+    assert!(vg < 0.5 && vc < 0.5, "GPU {vg} m/s, CPU {vc} m/s");
+    assert!((vg - vc).abs() < 0.05 * vc, "GPU {vg} m/s, CPU {vc} m/s");
+    assert_eq!(dg.momentum.map(f64::is_finite), [true; 3]);
+}
+
+/// The zero-gravity cube under the colour field rounds off the same way on both.
+#[test]
+fn the_zero_gravity_blob_rounds_off_the_same_way() {
+    let s = setup(BLOB);
+    let start: Vec<Vec3A> = s.positions.clone();
+    let mut c = cpu(s.clone());
+    let Some(mut g) = gpu(s) else { return };
+    let a0 = droplet::analysis::asphericity(&start, 200);
+    for _ in 0..200 {
+        c.step().unwrap();
+        g.step().unwrap();
+    }
+    let points =
+        |b: &dyn Backend| -> Vec<Vec3A> { b.frame().positions.into_iter().map(v3).collect() };
+    let (pc, pg) = (points(c.as_ref()), points(&g));
+    let (ac, ag) = (
+        droplet::analysis::asphericity(&pc, 200),
+        droplet::analysis::asphericity(&pg, 200),
+    );
+    // The cube's corners pull in: asphericity falls on both...
+    assert!(
+        ac < 0.9 * a0 && ag < 0.9 * a0,
+        "start {a0}, CPU {ac}, GPU {ag}"
+    );
+    // ...by the same amount, within 5 % of the CPU's value (a shape measure of the
+    // outermost particles in 200 directions, which round-off moves first).
+    assert!((ac - ag).abs() < 0.05 * ac, "CPU {ac}, GPU {ag}");
+    let (dc, dg) = (c.diagnostics(), g.diagnostics());
+    for k in 0..3 {
+        // The colour field is not momentum-conserving; both drift the same way: the
+        // centre of mass agrees to a tenth of a spacing (1 mm).
+        assert!(
+            (dc.center_of_mass[k] - dg.center_of_mass[k]).abs() < 1e-3,
+            "{:?} vs {:?}",
+            dg.center_of_mass,
+            dc.center_of_mass
+        );
+    }
+    assert!(
+        g.surface_flags().contains(&1),
+        "the colour field found a surface"
+    );
+}
+
+/// WCSPH with its adaptive step: the same time steps (to 1 %) and densities.
+#[test]
+fn wcsph_with_the_adaptive_step_matches_the_cpu() {
+    let s = setup(&format!("{COLUMN}[solver]\npressure = \"wcsph\"\n"));
+    assert!(s.params.adaptive_time_step.is_some());
+    let mut c = cpu(s.clone());
+    let Some(mut g) = gpu(s) else { return };
+    for step in 1..=100 {
+        let (rc, rg) = (c.step().unwrap(), g.step().unwrap());
+        // The step follows max speed and max acceleration, one particle's each: 1 %.
+        assert!(
+            (rc.time_step - rg.time_step).abs() <= 0.01 * rc.time_step,
+            "step {step}: dt {} (GPU) vs {} (CPU)",
+            rg.time_step,
+            rc.time_step
+        );
+    }
+    let (fc, fg) = (c.frame(), g.frame());
+    for (rc, rg) in fc.densities.iter().zip(&fg.densities) {
+        // As in the seed's lattice test, with Tait's seventh power amplifying density
+        // round-off into pressure: 1e-3 of rho_0.
+        assert!((rc - rg).abs() < 1e-3 * rc, "{rg} vs {rc}");
+    }
+}
+
+/// A turning box keeps every particle inside on the GPU too.
+#[test]
+fn a_turning_box_keeps_the_particles_inside() {
+    let s = setup(&format!(
+        "{}[container]\nsize = 0.4\nrestitution = 0.3\nangular_velocity = [0.0, 0.0, 3.0]\n",
+        COLUMN.replace("[container]\nsize = 0.4\nrestitution = 0.3\n", "")
+    ));
+    let Some(mut g) = gpu(s) else { return };
+    for _ in 0..150 {
+        g.step().unwrap();
+    }
+    assert!(g.container().orientation.to_axis_angle().1 > 0.1);
+    assert_eq!(g.diagnostics().particles_outside, 0);
+}
+
+/// What the GPU does not implement is refused at build time, by name (no adapter needed).
+#[test]
+fn unsupported_methods_are_refused_by_name() {
+    let refused = |toml: &str| match GpuBackend::new(setup(toml)) {
+        Err(BuildError::Unsupported {
+            what, supported, ..
+        }) => format!("{what} | {supported}"),
+        other => panic!("expected a refusal, got {other:?}"),
+    };
+    let e = refused(&format!("{COLUMN}[solver]\npressure = \"dfsph\"\n"));
+    assert!(
+        e.contains("pressure solver \"dfsph\"") && e.contains("\"muller2003\", \"wcsph\""),
+        "{e}"
+    );
+    let e = refused(&format!("{COLUMN}[boundary]\nwalls = \"particles\"\n"));
+    assert!(e.contains("walls \"particles\""), "{e}");
+    let e = refused(&BLOB.replace("\"color_field\"", "\"akinci2013\""));
+    assert!(
+        e.contains("\"akinci2013\" with surface_tension > 0") && e.contains("\"color_field\""),
+        "{e}"
+    );
+    let e = refused(
+        &format!("{COLUMN}[material]\nviscosity_kernel = \"ihmsen2014\"\n")
+            .replace("[material]\nviscosity = 5.0\n", ""),
+    );
+    assert!(e.contains("ihmsen2014"), "{e}");
+}
