@@ -32,6 +32,12 @@ pub struct BenchArgs {
     /// 5 ms; DFSPH to 0.1 % average density error).
     #[arg(long, default_value = "muller2003", value_parser = ["muller2003", "wcsph", "dfsph"])]
     pub solver: String,
+    /// Backend: `cpu` (the default) or `gpu` (wgpu compute: the seed's solver and WCSPH
+    /// with plane walls). With `gpu` the stage times are GPU timestamps where the adapter
+    /// has them (forces includes the integration, which runs in the same kernel; integ is
+    /// the reduction of the step's figures), and the memory column is GPU memory.
+    #[arg(long, value_enum, default_value_t = droplet::BackendKind::Cpu)]
+    pub backend: droplet::BackendKind,
     /// Box walls: `planes` (the seed's reflecting planes) or `particles` (Akinci et al.
     /// 2012 boundary particles, ceil(h / s) layers).
     #[arg(long, default_value = "planes", value_parser = ["planes", "particles"])]
@@ -47,6 +53,16 @@ pub struct CaseResult {
     pub solver: String,
     /// Wall model.
     pub walls: String,
+    /// Backend (`cpu`, `gpu`).
+    pub backend: String,
+    /// The GPU adapter (name, API, type), for `gpu`.
+    pub device: Option<String>,
+    /// Where the stage times come from: `cpu wall clock`, `gpu timestamps`, or
+    /// `unavailable` (a GPU adapter without timestamp queries: the whole step is billed to
+    /// forces).
+    pub stage_times: String,
+    /// GPU memory the backend allocated per particle (bytes), for `gpu`.
+    pub gpu_memory_bytes_per_particle: Option<f64>,
     /// Simulated seconds of the timed steps per wall second.
     pub simulated_seconds_per_wall_second: f64,
     /// Average time step of the timed steps (s).
@@ -133,11 +149,24 @@ fn peak_rss_bytes() -> Option<f64> {
 
 fn run_case(n: usize, args: &BenchArgs) -> anyhow::Result<CaseResult> {
     let scene = dam_break_scene(n, !args.no_surface_tension, &args.solver, &args.walls)?;
-    let mut sim = droplet::backend::build(
-        scene.resolve()?,
-        droplet::BackendKind::Cpu,
-        droplet::Threads::from_count(args.threads),
-    )?;
+    let setup = scene.resolve()?;
+    let (mut sim, device, stage_times): (Box<dyn droplet::Backend>, _, _) = match args.backend {
+        droplet::BackendKind::Gpu => {
+            let gpu = droplet_gpu::GpuBackend::new(setup)?;
+            let device = Some(gpu.adapter().to_string());
+            let times = if gpu.has_timestamps() {
+                "gpu timestamps"
+            } else {
+                "unavailable (no TIMESTAMP_QUERY: the whole step is billed to forces)"
+            };
+            (Box::new(gpu), device, times)
+        }
+        kind => (
+            droplet_gpu::build(setup, kind, droplet::Threads::from_count(args.threads))?,
+            None,
+            "cpu wall clock",
+        ),
+    };
     for _ in 0..args.warmup {
         sim.step()?;
     }
@@ -167,6 +196,12 @@ fn run_case(n: usize, args: &BenchArgs) -> anyhow::Result<CaseResult> {
         case: format!("dam_break_{n}"),
         solver: args.solver.clone(),
         walls: args.walls.clone(),
+        backend: args.backend.name().into(),
+        gpu_memory_bytes_per_particle: device
+            .as_ref()
+            .map(|_| diagnostics.memory_bytes as f64 / particles as f64),
+        device,
+        stage_times: stage_times.into(),
         simulated_seconds_per_wall_second: simulated / wall,
         average_time_step: simulated / args.steps as f64,
         density_iterations_per_step: per_step(density_iterations),
@@ -201,8 +236,12 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
         for &n in &args.particles {
             if !args.json {
                 eprintln!(
-                    "bench: dam break, ~{n} particles, {} solver, {} walls, {} + {} steps ...",
-                    args.solver, args.walls, args.warmup, args.steps
+                    "bench: dam break, ~{n} particles, {} solver, {} walls, {} backend, {} + {} steps ...",
+                    args.solver,
+                    args.walls,
+                    args.backend.name(),
+                    args.warmup,
+                    args.steps
                 );
             }
             out.push(run_case(n, &args)?);
@@ -212,6 +251,13 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&results)?);
         return Ok(());
+    }
+    if let Some(r) = results.first().filter(|r| r.device.is_some()) {
+        println!(
+            "backend gpu on {}; stage times: {}; heap B/p is GPU memory per particle",
+            r.device.as_deref().unwrap_or("?"),
+            r.stage_times
+        );
     }
     println!(
         "{:>10} {:>7} {:>14} {:>14} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>9} {:>9}",

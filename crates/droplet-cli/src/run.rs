@@ -3,7 +3,7 @@
 use crate::progress::Progress;
 use anyhow::{Context, bail};
 use clap::Args;
-use droplet::backend::{self, Backend, BackendKind, Threads};
+use droplet::backend::{Backend, BackendKind, Threads};
 use droplet::io;
 use droplet::scene::{OutputFormat, Scene};
 use serde::Serialize;
@@ -45,6 +45,11 @@ pub struct RunArgs {
     /// Worker threads (0 = one per core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// Backend: `cpu` (the default: every method, multi-threaded) or `gpu` (wgpu compute
+    /// on the first Vulkan, Metal or DX12 adapter: the seed's solver and WCSPH, colour-field
+    /// surface tension, plane walls; anything else is refused by name). docs/gpu.md.
+    #[arg(long, value_enum, default_value_t = BackendKind::Cpu)]
+    pub backend: BackendKind,
     /// Write no frames, only summary.json (for timing runs).
     #[arg(long)]
     pub no_frames: bool,
@@ -360,9 +365,9 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&dir)
         .with_context(|| format!("creating output directory {}", dir.display()))?;
 
-    let mut sim = backend::build(
+    let mut sim = droplet_gpu::build(
         scene.resolve()?,
-        BackendKind::Cpu,
+        args.backend,
         Threads::from_count(args.threads),
     )?;
     // Meshing (splashsurf) runs on rayon too: a pool of the same size, apart from the
@@ -380,7 +385,7 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
     }
     let label = file.name.clone().unwrap_or_else(|| scene.origin.clone());
     eprintln!(
-        "droplet: {label}: {} particles, {}, {} threads, output {}",
+        "droplet: {label}: {} particles, {}, {} backend, {} threads, output {}",
         sim.len(),
         if by_time {
             format!(
@@ -390,6 +395,7 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
         } else {
             format!("{steps} steps of {} s", file.simulation.time_step)
         },
+        sim.name(),
         sim.threads(),
         dir.display()
     );
