@@ -10,6 +10,19 @@ if [ "${1:-}" = "--long" ]; then
   export DROPLET_LONG_STEPS=100000 DROPLET_SOAK_SECONDS=60 DROPLET_FUZZ_CASES=20000
 fi
 
+echo "== a Vulkan driver for the GPU backend's parity tests (Mesa's lavapipe runs wgpu compute on the CPU)"
+if [ ! -f /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ] && ! ls /usr/share/vulkan/icd.d/lvp_icd.*.json > /dev/null 2>&1; then
+  sudo=""
+  if [ "$(id -u)" -ne 0 ]; then sudo="sudo"; fi
+  $sudo apt-get update
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y mesa-vulkan-drivers
+fi
+# The GPU tests (crates/droplet-gpu/tests/parity.rs) then fail instead of skipping when no
+# adapter is found. Mesa's window-system probe wants a runtime directory (harmless noise
+# "XDG_RUNTIME_DIR is invalid" without one).
+export DROPLET_REQUIRE_GPU_ADAPTER=1
+export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
+
 echo "== the viewer page (droplet embeds viewer/dist when it is compiled: build the page first)"
 npm --prefix viewer ci --no-audit --no-fund
 npm --prefix viewer run build

@@ -53,6 +53,7 @@ fn main() -> ExitCode {
             scene: args.scene,
             port: args.port,
             threads: args.threads,
+            backend: args.backend,
             assets: args.assets,
             speed: args.speed.0,
             open: args.open,
@@ -78,6 +79,11 @@ struct ViewArgs {
     /// Simulation threads (0 = one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
+    /// Backend: `cpu` (the default) or `gpu` (wgpu compute: the seed's solver and WCSPH
+    /// with plane walls; a scene it does not support is refused with the method's name,
+    /// also when picked in the page). docs/gpu.md.
+    #[arg(long, value_enum, default_value_t = droplet::BackendKind::Cpu)]
+    backend: droplet::BackendKind,
     /// Serve the page from this directory instead of the one built into droplet (for work
     /// on the page: `npm --prefix viewer run build`, then reload). The built-in page is
     /// viewer/dist as it was when droplet was compiled.

@@ -161,6 +161,7 @@ fn help_explains_every_option() {
         "--format",
         "--every",
         "--threads",
+        "--backend",
     ] {
         assert!(text.contains(option), "run --help lacks {option}");
     }
@@ -173,6 +174,7 @@ fn help_explains_every_option() {
         "--json",
         "--solver",
         "--walls",
+        "--backend",
     ] {
         assert!(text.contains(option), "bench --help lacks {option}");
     }
@@ -226,4 +228,120 @@ fn bench_reports_dfsph_iterations_on_particle_walls() {
     assert!(case["density_iterations_per_step"].as_f64().unwrap() >= 2.0);
     assert!(case["divergence_iterations_per_step"].as_f64().unwrap() >= 1.0);
     assert!(case["simulated_seconds_per_wall_second"].as_f64().unwrap() > 0.0);
+}
+
+/// Whether a GPU run's failure is only the missing adapter (then the test skips, unless
+/// DROPLET_REQUIRE_GPU_ADAPTER=1, as scripts/test.sh sets).
+fn no_gpu_adapter(stderr: &str) -> bool {
+    let missing = stderr.contains("no GPU adapter");
+    if missing {
+        assert_ne!(
+            std::env::var("DROPLET_REQUIRE_GPU_ADAPTER").as_deref(),
+            Ok("1"),
+            "DROPLET_REQUIRE_GPU_ADAPTER=1 but: {stderr}"
+        );
+        eprintln!("skipped: {stderr}");
+    }
+    missing
+}
+
+#[test]
+fn run_on_the_gpu_backend_writes_every_particle() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write(dir.path(), "small.toml", SMALL);
+    let out = dir.path().join("out");
+    let result = droplet()
+        .args([
+            "run",
+            scene.to_str().unwrap(),
+            "--backend",
+            "gpu",
+            "--steps",
+            "10",
+        ])
+        .args(["--every", "10", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    if !result.status.success() && no_gpu_adapter(&stderr) {
+        return;
+    }
+    assert!(result.status.success(), "{stderr}");
+    assert!(stderr.contains("gpu backend"), "{stderr}");
+    let positions = droplet::io::ply::read_positions(&out.join("frame_000001.ply")).unwrap();
+    assert_eq!(positions.len(), 1000);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "completed");
+    assert_eq!(summary["particles_lost"], 0);
+}
+
+#[test]
+fn the_gpu_backend_refuses_what_it_lacks_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write(
+        dir.path(),
+        "dfsph.toml",
+        &format!("{SMALL}[solver]\npressure = \"dfsph\"\n"),
+    );
+    let result = droplet()
+        .args([
+            "run",
+            scene.to_str().unwrap(),
+            "--backend",
+            "gpu",
+            "--steps",
+            "1",
+        ])
+        .args(["--out", dir.path().join("out").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!result.status.success());
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(
+        stderr.contains("the gpu backend does not support pressure solver \"dfsph\""),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn bench_on_the_gpu_backend_reports_device_stage_times_and_memory() {
+    let out = droplet()
+        .args([
+            "bench",
+            "--backend",
+            "gpu",
+            "--particles",
+            "3000",
+            "--steps",
+            "3",
+        ])
+        .args(["--warmup", "1", "--json"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    if !out.status.success() && no_gpu_adapter(&stderr) {
+        return;
+    }
+    assert!(out.status.success(), "{stderr}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let case = &v[0];
+    assert_eq!(case["backend"], "gpu");
+    assert!(case["device"].as_str().is_some_and(|d| !d.is_empty()));
+    assert!(case["particle_steps_per_second"].as_f64().unwrap() > 0.0);
+    // The same neighbourhood as the CPU's bench (20-60 with the self term).
+    let neighbours = case["average_neighbours"].as_f64().unwrap();
+    assert!((20.0..60.0).contains(&neighbours), "{neighbours}");
+    // 104 B of particle buffers plus the grid's share (~8 B a cell).
+    let memory = case["gpu_memory_bytes_per_particle"].as_f64().unwrap();
+    assert!((104.0..1000.0).contains(&memory), "{memory}");
+    let stages = case["stage_times"].as_str().unwrap();
+    if stages == "gpu timestamps" {
+        let s = &case["ns_per_particle"];
+        for stage in ["grid_and_sort", "density", "forces"] {
+            assert!(s[stage].as_f64().unwrap() > 0.0, "{stage}: {s}");
+        }
+    } else {
+        assert!(stages.starts_with("unavailable"), "{stages}");
+    }
 }

@@ -187,6 +187,8 @@ impl GridShape {
         let reach = container.half_size * 3f32.sqrt() * (1.0 + 1e-4) + h;
         let per_axis = ((2.0 * reach / h).ceil() as f64).max(1.0);
         let cells = per_axis.powi(3);
+        // Cell indices are u32 in the shaders.
+        let max_cells = max_cells.min(u64::from(u32::MAX / 2));
         if !per_axis.is_finite() || cells > max_cells as f64 {
             return Err(BuildError::Backend {
                 backend: BACKEND,

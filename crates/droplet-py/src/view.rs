@@ -85,6 +85,7 @@ pub fn view(
         assets: None,
         speed,
         open: false,
+        ..Default::default()
     };
     let server = py
         .detach(|| droplet_view::start(opts))

@@ -40,6 +40,8 @@ pub struct ViewOptions {
     pub port: u16,
     /// The backend's worker threads; 0 uses one per core.
     pub threads: usize,
+    /// Which backend steps the scene (the CPU by default; every rebuild uses it too).
+    pub backend: droplet::BackendKind,
     /// Directory of a built page to serve instead of the one built into the binary
     /// (for work on the page: rebuild it and reload); `None` serves the built-in page.
     pub assets: Option<PathBuf>,
@@ -148,7 +150,7 @@ pub fn start(opts: ViewOptions) -> anyhow::Result<RunningServer> {
     }
     let scenes_json: String = serde_json::to_string(&scene_list.message())?;
     let threads = droplet::Threads::from_count(opts.threads);
-    let runner = sim::Runner::new(scene_list, name, scene, opts.speed, threads)?;
+    let runner = sim::Runner::new(scene_list, name, scene, opts.speed, (threads, opts.backend))?;
 
     let (command_tx, command_rx) = std::sync::mpsc::sync_channel(256);
     let (frame_tx, frame_rx) = watch::channel(None);

@@ -161,7 +161,14 @@ fn runner() -> Runner {
     let mut scenes = SceneList::scan(&dir);
     let scene = Scene::load(&path).unwrap();
     scenes.push(&path, &scene);
-    Runner::new(scenes, "ball".into(), scene, None, Threads::Count(1)).unwrap()
+    Runner::new(
+        scenes,
+        "ball".into(),
+        scene,
+        None,
+        (Threads::Count(1), Default::default()),
+    )
+    .unwrap()
 }
 
 /// The properties every state must have, whatever was applied.

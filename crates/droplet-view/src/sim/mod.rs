@@ -73,8 +73,8 @@ pub(crate) struct Runner {
     scenes: SceneList,
     scene_name: String,
     scene: Scene,
-    /// Worker threads of every build.
-    threads: Threads,
+    /// Worker threads and backend of every build.
+    threads: (Threads, BackendKind),
     backend: Box<dyn Backend>,
     /// The walls and obstacles the backend was built with (drawn by the page).
     boundary: Option<BoundarySetup>,
@@ -97,22 +97,23 @@ pub(crate) struct Runner {
 /// A backend for `scene`, and the boundary it was built with.
 fn build(
     scene: &Scene,
-    threads: Threads,
+    (threads, kind): (Threads, BackendKind),
 ) -> Result<(Box<dyn Backend>, Option<BoundarySetup>), String> {
     let setup = scene.resolve().map_err(|e| e.to_string())?;
     let boundary = setup.boundary.clone();
-    let backend = backend::build(setup, BackendKind::Cpu, threads).map_err(|e| e.to_string())?;
+    let backend = droplet_gpu::build(setup, kind, threads).map_err(|e| e.to_string())?;
     Ok((backend, boundary))
 }
 
 impl Runner {
-    /// Builds the first scene, with `threads` worker threads (for this and every rebuild).
+    /// Builds the first scene, with `threads` worker threads on a backend of that kind
+    /// (for this and every rebuild).
     pub fn new(
         scenes: SceneList,
         scene_name: String,
         scene: Scene,
         speed: Option<f64>,
-        threads: Threads,
+        threads: (Threads, BackendKind),
     ) -> anyhow::Result<Self> {
         if let Some(s) = speed {
             controls::check_speed(s).map_err(|e| anyhow::anyhow!("--speed: {e}"))?;

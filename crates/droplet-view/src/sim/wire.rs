@@ -150,7 +150,14 @@ mod tests {
         let mut scenes = SceneList::scan(&dir);
         let scene = Scene::load(&path).unwrap();
         scenes.push(&path, &scene);
-        Runner::new(scenes, tag.into(), scene, None, Threads::Count(1)).unwrap()
+        Runner::new(
+            scenes,
+            tag.into(),
+            scene,
+            None,
+            (Threads::Count(1), Default::default()),
+        )
+        .unwrap()
     }
 
     #[test]
