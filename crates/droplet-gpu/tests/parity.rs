@@ -344,3 +344,61 @@ fn unsupported_methods_are_refused_by_name() {
     );
     assert!(e.contains("ihmsen2014"), "{e}");
 }
+
+/// The grid search against a brute-force O(N^2) oracle: every particle's first density
+/// (the build's density pass: count, multi-level scan, scatter, 27-cell sums) equals the
+/// poly6 sum over all pairs, in f64, to f32 round-off. Random points, a clump of 64 in one
+/// cell, and 40 points outside the box (they land in the grid's border cells).
+#[test]
+fn the_grid_search_finds_every_neighbour() {
+    use droplet::params::{GravityMode, Params};
+    let mut state = 12345u64;
+    let mut random = move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((state >> 40) as f32) / (1u64 << 24) as f32
+    };
+    let mut x = Vec::new();
+    for _ in 0..1500 {
+        x.push(Vec3A::new(random(), random(), random()) * 0.24 - Vec3A::splat(0.12));
+    }
+    for _ in 0..64 {
+        x.push(Vec3A::new(random(), random(), random()) * 0.004 + Vec3A::new(0.05, -0.03, 0.01));
+    }
+    for k in 0..40 {
+        // Beyond the walls at +-0.15 by up to 0.2 m, in every direction.
+        let d = Vec3A::new(random() - 0.5, random() - 0.5, random() - 0.5).normalize();
+        x.push(d * (0.27 + 0.2 * (k as f32 / 40.0)));
+    }
+    let params = Params::default();
+    let h = params.support_radius;
+    let s = Setup::new(
+        params,
+        droplet::CubeBox::new(Vec3A::ZERO, 0.3),
+        GravityMode::Off,
+        x.clone(),
+        vec![Vec3A::ZERO; x.len()],
+    );
+    let Some(g) = gpu(s) else { return };
+    let f = g.frame();
+    let (h2, m) = ((h * h) as f64, params.particle_mass as f64);
+    let norm = 315.0 / (64.0 * std::f64::consts::PI * (h as f64).powi(9));
+    for (i, x_i) in x.iter().enumerate() {
+        let sum: f64 = x
+            .iter()
+            .map(|x_j| {
+                let r2 = (*x_i - *x_j).as_dvec3().length_squared();
+                if r2 < h2 { (h2 - r2).powi(3) } else { 0.0 }
+            })
+            .sum();
+        let expected = m * norm * sum;
+        let got = f.densities[i] as f64;
+        // One missed neighbour changes a density by at least m W(h - 1e-3) / rho ~ 1e-4
+        // here; f32 sums of ~60 terms round at ~1e-6.
+        assert!(
+            (got - expected).abs() <= 1e-5 * expected,
+            "particle {i} at {x_i}: GPU density {got}, all pairs {expected}"
+        );
+    }
+}
