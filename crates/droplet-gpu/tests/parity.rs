@@ -402,3 +402,42 @@ fn the_grid_search_finds_every_neighbour() {
         );
     }
 }
+
+/// Controls reach the GPU as the CPU: gravity following a camera whose up is +x pulls
+/// the block towards -x on both, by the same momentum; a box pose is normalised.
+#[test]
+fn controls_reach_the_gpu_as_the_cpu() {
+    use droplet::backend::Control;
+    use droplet::params::GravityMode;
+    let s = setup(COLUMN);
+    let mut c = cpu(s.clone());
+    let Some(mut g) = gpu(s) else { return };
+    for b in [c.as_mut(), &mut g as &mut dyn Backend] {
+        b.apply(Control::Gravity(GravityMode::FollowCamera {
+            magnitude: 9.81,
+        }))
+        .unwrap();
+        b.apply(Control::CameraUp(Vec3A::new(2.0, 0.0, 0.0)))
+            .unwrap();
+        assert_eq!(b.gravity(), Vec3A::new(-9.81, 0.0, 0.0));
+    }
+    for _ in 0..30 {
+        c.step().unwrap();
+        g.step().unwrap();
+    }
+    let (pc, pg) = (c.diagnostics().momentum, g.diagnostics().momentum);
+    assert!(pg[0] < 0.0, "{pg:?}");
+    // 30 steps of free fall and a first touch of the -x wall: 1 % of the x momentum.
+    for k in 0..3 {
+        assert!(
+            (pc[k] - pg[k]).abs() < 0.01 * pc[0].abs(),
+            "GPU {pg:?}, CPU {pc:?}"
+        );
+    }
+    g.apply(Control::BoxPose {
+        orientation: glam::Quat::from_xyzw(0.0, 0.0, 2.0, 2.0),
+        angular_velocity: Vec3A::ZERO,
+    })
+    .unwrap();
+    assert!((g.container().orientation.length() - 1.0).abs() < 1e-6);
+}
