@@ -459,11 +459,11 @@ impl GpuBackend {
             )));
         }
         let max_dim = limits.max_compute_workgroups_per_dimension;
-        if u64::from(groups(n, max_dim).0) * u64::from(groups(n, max_dim).1)
-            > u64::from(max_dim) * u64::from(max_dim)
-        {
+        // Dispatches split over x and y: y must fit too.
+        if groups(n, max_dim).1 > max_dim {
             return Err(backend_error(format!(
-                "{n} particles exceed the dispatch limits"
+                "{n} particles need more workgroups than the adapter dispatches ({max_dim} per \
+                 dimension)"
             )));
         }
         let pipelines = Self::pipelines(&device);
