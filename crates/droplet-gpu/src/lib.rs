@@ -1359,3 +1359,60 @@ impl Backend for GpuBackend {
         flags
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The grid covers the turned box's corners: a corner of a box turned 45 degrees about
+    /// z and then about x lies inside, a cell from the grid's edge or more.
+    #[test]
+    fn the_grid_covers_the_box_in_any_orientation() {
+        let mut b = CubeBox::new(Vec3A::new(0.1, -0.2, 0.3), 1.0);
+        let h = 0.05;
+        let g = GridShape::new(&b, h, 1 << 30).unwrap();
+        b.orientation = glam::Quat::from_rotation_x(0.7) * glam::Quat::from_rotation_z(0.8);
+        let upper = g.origin + Vec3A::splat(g.dims[0] as f32 * h);
+        for k in 0..8 {
+            let corner = Vec3A::new(
+                if k & 1 == 0 { -0.5 } else { 0.5 },
+                if k & 2 == 0 { -0.5 } else { 0.5 },
+                if k & 4 == 0 { -0.5 } else { 0.5 },
+            );
+            let x = b.center + b.orientation * corner;
+            assert!(
+                x.cmpge(g.origin + h).all() && x.cmple(upper - h).all(),
+                "{x}"
+            );
+        }
+    }
+
+    /// A grid larger than a storage binding is refused with the sizes, not allocated.
+    #[test]
+    fn a_grid_too_large_for_the_device_is_refused_with_its_size() {
+        let e = GridShape::new(&CubeBox::new(Vec3A::ZERO, 100.0), 0.001, 1 << 28).unwrap_err();
+        let text = e.to_string();
+        assert!(
+            text.contains("cells") && text.contains("support radius") && text.contains("268435456"),
+            "{text}"
+        );
+    }
+
+    /// Dispatches split over y once x is full, and cover every item.
+    #[test]
+    fn dispatches_cover_every_item_within_the_limits() {
+        for (items, max_dim) in [
+            (1, 65535),
+            (256, 65535),
+            (257, 65535),
+            (10_000_000, 65535),
+            (1 << 30, 65535),
+            (5000, 4),
+        ] {
+            let (x, y) = groups(items, max_dim);
+            assert!(x <= max_dim);
+            assert!(u64::from(x) * u64::from(y) * u64::from(WG) >= u64::from(items));
+            assert!(u64::from(x) * u64::from(y - 1) * u64::from(WG) < u64::from(items).max(1));
+        }
+    }
+}
