@@ -441,3 +441,17 @@ fn controls_reach_the_gpu_as_the_cpu() {
     .unwrap();
     assert!((g.container().orientation.length() - 1.0).abs() < 1e-6);
 }
+
+/// A time step far above the CFL bound blows up with a diagnosis naming a real particle
+/// and the CFL bound, as on the CPU, instead of running on with garbage.
+#[test]
+fn a_blow_up_is_reported_with_the_particle_and_the_cause() {
+    let s = setup(&COLUMN.replace("time_step = 4e-4", "time_step = 2e-2"));
+    let n = s.len() as u32;
+    let Some(mut g) = gpu(s) else { return };
+    let blow_up = (0..100)
+        .find_map(|_| g.step().err())
+        .expect("a 50x CFL step blows up within 100 steps");
+    assert!(blow_up.particle < n, "{blow_up}");
+    assert!(blow_up.to_string().contains("CFL bound"), "{blow_up}");
+}
