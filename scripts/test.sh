@@ -10,12 +10,16 @@ if [ "${1:-}" = "--long" ]; then
   export DROPLET_LONG_STEPS=100000 DROPLET_SOAK_SECONDS=60 DROPLET_FUZZ_CASES=20000
 fi
 
-echo "== a Vulkan driver for the GPU backend's parity tests (Mesa's lavapipe runs wgpu compute on the CPU)"
-if [ ! -f /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ] && ! ls /usr/share/vulkan/icd.d/lvp_icd.*.json > /dev/null 2>&1; then
+echo "== system packages: a Vulkan driver for the GPU backend's parity tests (Mesa's lavapipe runs"
+echo "   wgpu compute on the CPU) and Chromium for the viewer's browser tests, with one apt-get update"
+packages=()
+if ! ls /usr/share/vulkan/icd.d/lvp_icd.*.json > /dev/null 2>&1; then packages+=(mesa-vulkan-drivers); fi
+if [ ! -x /usr/bin/chromium ]; then packages+=(chromium); fi
+if [ ${#packages[@]} -gt 0 ]; then
   sudo=""
   if [ "$(id -u)" -ne 0 ]; then sudo="sudo"; fi
   $sudo apt-get update
-  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y mesa-vulkan-drivers
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y "${packages[@]}"
 fi
 # The GPU tests (crates/droplet-gpu/tests/parity.rs) then fail instead of skipping when no
 # adapter is found. Mesa's window-system probe wants a runtime directory (harmless noise
