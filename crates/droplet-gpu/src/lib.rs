@@ -157,7 +157,7 @@ struct Uniforms {
     to_world: [[f32; 4]; 3],
 }
 
-/// One workgroup's (or the whole step's) figures (`Partial` in the shaders).
+/// One workgroup's (or the whole step's) figures (`Partial` in shaders/partial.wgsl).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
 struct Partial {
@@ -531,6 +531,8 @@ impl GpuBackend {
 
     fn pipelines(device: &wgpu::Device) -> Pipelines {
         let common = include_str!("shaders/common.wgsl");
+        let neighbours = include_str!("shaders/neighbours.wgsl");
+        let partial = include_str!("shaders/partial.wgsl");
         let sort = shader(device, "sort", &[common, include_str!("shaders/sort.wgsl")]);
         let scatter = shader(
             device,
@@ -541,14 +543,23 @@ impl GpuBackend {
         let density = shader(
             device,
             "density",
-            &[common, include_str!("shaders/density.wgsl")],
+            &[common, neighbours, include_str!("shaders/density.wgsl")],
         );
         let forces = shader(
             device,
             "forces",
-            &[common, include_str!("shaders/forces.wgsl")],
+            &[
+                common,
+                neighbours,
+                partial,
+                include_str!("shaders/forces.wgsl"),
+            ],
         );
-        let reduce = shader(device, "reduce", &[include_str!("shaders/reduce.wgsl")]);
+        let reduce = shader(
+            device,
+            "reduce",
+            &[partial, include_str!("shaders/reduce.wgsl")],
+        );
         Pipelines {
             count: pipeline(device, &sort, "count_cells"),
             scan: pipeline(device, &scan, "scan_blocks"),
@@ -1004,20 +1015,11 @@ impl GpuBackend {
     /// with the current speeds, Monaghan's force bound with the last step's accelerations,
     /// the viscous bound, clamped to the configured range.
     fn adapt_time_step(&mut self) {
-        if let Some(a) = self.params.adaptive_time_step {
-            let h = self.params.support_radius;
-            let a_max = self.max_acceleration;
-            let force_bound = if a_max > 0.0 {
-                0.25 * (h / a_max).sqrt()
-            } else {
-                Real::INFINITY
-            };
-            let bound = self
-                .params
-                .cfl_time_step(self.max_speed)
-                .min(force_bound)
-                .min(self.params.viscous_time_step());
-            self.params.time_step = bound.clamp(a.min_time_step, a.max_time_step);
+        if let Some(dt) = self
+            .params
+            .adapted_time_step(self.max_speed, self.max_acceleration)
+        {
+            self.params.time_step = dt;
         }
     }
 
@@ -1025,25 +1027,8 @@ impl GpuBackend {
         let dt = self.params.time_step;
         let h = self.params.support_radius;
         let cause = |runaway: bool| {
-            if report.cfl_exceeded || !report.max_speed.is_finite() {
-                format!(
-                    "the time step {dt:.3e} s is above the CFL bound {} = {:.3e} s (speed of \
-                     sound c = {:.3} m/s); lower time_step, stiffness or sound_speed",
-                    self.params.cfl_rule(),
-                    self.params.cfl_time_step(if report.max_speed.is_finite() {
-                        report.max_speed
-                    } else {
-                        0.0
-                    }),
-                    self.params.effective_sound_speed()
-                )
-            } else if runaway {
-                "forces too strong for the time step (stiffness, surface_tension or a very \
-                 small particle spacing); lower time_step"
-                    .to_string()
-            } else {
-                "non-finite input or parameters".to_string()
-            }
+            self.params
+                .blow_up_cause(report.cfl_exceeded, report.max_speed, runaway)
         };
         let runaway = report.max_speed * dt > h;
         if bad == u32::MAX && !runaway {

@@ -146,6 +146,52 @@ impl Params {
         }
     }
 
+    /// The adaptive time step, if enabled: the CFL bound ([`Params::cfl_time_step`]) with
+    /// the largest speed `v_max`, the force bound $0.25\sqrt{h / a_{max}}$ (Monaghan 1992)
+    /// with the largest acceleration `a_max`, and the viscous bound
+    /// ([`Params::viscous_time_step`]), clamped to the configured range. The one formula of
+    /// every backend.
+    pub fn adapted_time_step(&self, v_max: Real, a_max: Real) -> Option<Real> {
+        let a = self.adaptive_time_step?;
+        let h = self.support_radius;
+        let force_bound = if a_max > 0.0 {
+            0.25 * (h / a_max).sqrt()
+        } else {
+            Real::INFINITY
+        };
+        let bound = self
+            .cfl_time_step(v_max)
+            .min(force_bound)
+            .min(self.viscous_time_step());
+        Some(bound.clamp(a.min_time_step, a.max_time_step))
+    }
+
+    /// What to tell a user whose step blew up: the CFL bound if the step exceeded it (or
+    /// a speed is not finite), else too strong forces if a particle ran more than a support
+    /// radius (`runaway`), else bad input. Every backend's blow-up report uses it.
+    pub fn blow_up_cause(&self, cfl_exceeded: bool, max_speed: Real, runaway: bool) -> String {
+        let dt = self.time_step;
+        if cfl_exceeded || !max_speed.is_finite() {
+            format!(
+                "the time step {dt:.3e} s is above the CFL bound {} = {:.3e} s (speed of sound \
+                 c = {:.3} m/s); lower time_step, stiffness or sound_speed",
+                self.cfl_rule(),
+                self.cfl_time_step(if max_speed.is_finite() {
+                    max_speed
+                } else {
+                    0.0
+                }),
+                self.effective_sound_speed()
+            )
+        } else if runaway {
+            "forces too strong for the time step (stiffness, surface_tension or a very small \
+             particle spacing); lower time_step"
+                .to_string()
+        } else {
+            "non-finite input or parameters".to_string()
+        }
+    }
+
     /// Stability bound of the explicit viscosity (infinite without viscosity). Forward
     /// Euler on $\dot v_i = \nu \sum_j V_j (v_j - v_i) \nabla^2 W_{ij}$ is stable while
     /// $\Delta t\,\nu\,\lambda_{max} \le 2$, and Gershgorin bounds $\lambda_{max}$ by

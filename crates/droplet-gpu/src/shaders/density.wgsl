@@ -37,19 +37,11 @@ fn compute_densities(@builtin(workgroup_id) wid: vec3<u32>,
     let x_i = x[i].xyz;
     let h2 = sim.kernel.y;
     let c = cell_coord(x_i);
-    let d = dims();
     var sum = 0.0;
     for (var dz = -1; dz <= 1; dz++) {
         for (var dy = -1; dy <= 1; dy++) {
-            let cy = c.y + dy;
-            let cz = c.z + dz;
-            if (cy < 0 || cy >= d.y || cz < 0 || cz >= d.z) {
-                continue;
-            }
-            let first = cell_index(vec3<i32>(max(c.x - 1, 0), cy, cz));
-            let last = cell_index(vec3<i32>(min(c.x + 1, d.x - 1), cy, cz));
-            let end = starts[last] + counts[last];
-            for (var j = starts[first]; j < end; j++) {
+            let range = row_range(c, dy, dz);
+            for (var j = range.x; j < range.y; j++) {
                 let x_ij = x_i - x[j].xyz;
                 let r2 = dot(x_ij, x_ij);
                 if (r2 < h2) {

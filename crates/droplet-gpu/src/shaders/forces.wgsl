@@ -7,17 +7,6 @@
 // Deviation from the CPU in form, not in value: the CPU sums over the neighbour lists of
 // its density pass; here the grid is searched again (the positions have not moved).
 
-struct Partial {
-    max_speed: f32,
-    max_density_error: f32,
-    sum_density_error: f32,
-    max_acceleration: f32,
-    first_bad: u32,
-    wall_clamps: u32,
-    neighbours: u32,
-    surface_particles: u32,
-}
-
 @group(0) @binding(0) var<uniform> sim: Sim;
 @group(0) @binding(1) var<storage, read> x: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> v: array<vec4<f32>>;
@@ -105,18 +94,10 @@ fn forces_and_integrate(@builtin(workgroup_id) wid: vec3<u32>,
         var normal = vec3<f32>(0.0);
         var lap_color = 0.0;
         let c = cell_coord(x_i);
-        let d = dims();
         for (var dz = -1; dz <= 1; dz++) {
             for (var dy = -1; dy <= 1; dy++) {
-                let cy = c.y + dy;
-                let cz = c.z + dz;
-                if (cy < 0 || cy >= d.y || cz < 0 || cz >= d.z) {
-                    continue;
-                }
-                let first = cell_index(vec3<i32>(max(c.x - 1, 0), cy, cz));
-                let last = cell_index(vec3<i32>(min(c.x + 1, d.x - 1), cy, cz));
-                let end = starts[last] + counts[last];
-                for (var j = starts[first]; j < end; j++) {
+                let range = row_range(c, dy, dz);
+                for (var j = range.x; j < range.y; j++) {
                     let x_ij = x_i - x[j].xyz;
                     let r2 = dot(x_ij, x_ij);
                     if (r2 >= h2) {

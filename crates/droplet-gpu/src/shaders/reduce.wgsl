@@ -1,16 +1,5 @@
 // The step's figures: one workgroup folds the force pass's per-workgroup partials.
 
-struct Partial {
-    max_speed: f32,
-    max_density_error: f32,
-    sum_density_error: f32,
-    max_acceleration: f32,
-    first_bad: u32,
-    wall_clamps: u32,
-    neighbours: u32,
-    surface_particles: u32,
-}
-
 struct ReduceParams {
     len: u32,
     pad0: u32,

@@ -17,7 +17,7 @@ impl Simulation {
     /// $\Delta t$ (as BK17's implementation in SPlisHSPlasH does): a falling or impacting
     /// particle's speed grows within the step.
     pub(super) fn adapt_time_step(&mut self, speed_within_step: bool) {
-        if let Some(a) = self.params.adaptive_time_step {
+        if self.params.adaptive_time_step.is_some() {
             let p = &self.particles;
             let dt = if speed_within_step {
                 self.params.time_step
@@ -29,19 +29,9 @@ impl Simulation {
                 .with_min_len(4 * CHUNK)
                 .map(|(v, a)| (*v + dt * *a).length())
                 .reduce(|| 0.0, Real::max);
-            let a_max = self.max_acceleration;
-            let h = self.params.support_radius;
-            let force_bound = if a_max > 0.0 {
-                0.25 * (h / a_max).sqrt()
-            } else {
-                Real::INFINITY
-            };
-            let bound = self
-                .params
-                .cfl_time_step(v_max)
-                .min(force_bound)
-                .min(self.params.viscous_time_step());
-            self.params.time_step = bound.clamp(a.min_time_step, a.max_time_step);
+            if let Some(a) = self.params.adapted_time_step(v_max, self.max_acceleration) {
+                self.params.time_step = a;
+            }
         }
     }
 
@@ -128,25 +118,8 @@ impl Simulation {
         let dt = self.params.time_step;
         let h = self.params.support_radius;
         let cause = |runaway: bool| {
-            if report.cfl_exceeded || !report.max_speed.is_finite() {
-                format!(
-                    "the time step {dt:.3e} s is above the CFL bound {} = \
-                     {:.3e} s (speed of sound c = {:.3} m/s); lower time_step, stiffness or sound_speed",
-                    self.params.cfl_rule(),
-                    self.params.cfl_time_step(if report.max_speed.is_finite() {
-                        report.max_speed
-                    } else {
-                        0.0
-                    }),
-                    self.params.effective_sound_speed()
-                )
-            } else if runaway {
-                "forces too strong for the time step (stiffness, surface_tension or a very \
-                 small particle spacing); lower time_step"
-                    .to_string()
-            } else {
-                "non-finite input or parameters".to_string()
-            }
+            self.params
+                .blow_up_cause(report.cfl_exceeded, report.max_speed, runaway)
         };
         let p = &self.particles;
         if bad != usize::MAX {
