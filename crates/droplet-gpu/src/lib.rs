@@ -1185,26 +1185,16 @@ impl Backend for GpuBackend {
 
     fn frame(&self) -> Frame {
         let s = self.state();
-        let n = self.n as usize;
-        let mut frame = Frame {
-            step: self.step,
-            time: self.time,
-            positions: vec![[0.0; 3]; n],
-            velocities: vec![[0.0; 3]; n],
-            densities: vec![0.0; n],
-            pressures: vec![0.0; n],
-        };
-        for (slot, &id) in s.ids.iter().enumerate() {
-            let id = id as usize;
-            if id < n {
-                let (x, v) = (s.x[slot], s.v[slot]);
-                frame.positions[id] = [x[0], x[1], x[2]];
-                frame.velocities[id] = [v[0], v[1], v[2]];
-                frame.densities[id] = s.rho_p[slot][0];
-                frame.pressures[id] = s.rho_p[slot][1];
-            }
-        }
-        frame
+        let n = (self.n as usize).min(s.ids.len());
+        Frame::in_id_order(self.step, self.time, &s.ids[..n], |k| {
+            let (x, v) = (s.x[k], s.v[k]);
+            (
+                [x[0], x[1], x[2]],
+                [v[0], v[1], v[2]],
+                s.rho_p[k][0],
+                s.rho_p[k][1],
+            )
+        })
     }
 
     fn apply(&mut self, control: Control) -> Result<(), BuildError> {

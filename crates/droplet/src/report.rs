@@ -100,3 +100,37 @@ pub struct Frame {
     /// Pressures (Pa).
     pub pressures: Vec<f32>,
 }
+
+impl Frame {
+    /// A frame of `ids.len()` particles in id order from a backend's slot order: `slot(k)`
+    /// gives slot `k`'s position, velocity, density and pressure, and `ids[k]` its id. Ids
+    /// outside `0..ids.len()` are skipped (their entries stay zero). Every backend's
+    /// `frame()` uses it.
+    pub fn in_id_order(
+        step: u64,
+        time: f64,
+        ids: &[u32],
+        slot: impl Fn(usize) -> ([f32; 3], [f32; 3], f32, f32),
+    ) -> Self {
+        let n = ids.len();
+        let mut frame = Frame {
+            step,
+            time,
+            positions: vec![[0.0; 3]; n],
+            velocities: vec![[0.0; 3]; n],
+            densities: vec![0.0; n],
+            pressures: vec![0.0; n],
+        };
+        for (k, &id) in ids.iter().enumerate() {
+            let id = id as usize;
+            if id < n {
+                let (x, v, rho, p) = slot(k);
+                frame.positions[id] = x;
+                frame.velocities[id] = v;
+                frame.densities[id] = rho;
+                frame.pressures[id] = p;
+            }
+        }
+        frame
+    }
+}

@@ -427,24 +427,10 @@ impl Simulation {
 
     /// A snapshot in id order.
     pub fn frame(&self) -> Frame {
-        let n = self.len();
         let p = &self.particles;
-        let mut frame = Frame {
-            step: self.step,
-            time: self.time,
-            positions: vec![[0.0; 3]; n],
-            velocities: vec![[0.0; 3]; n],
-            densities: vec![0.0; n],
-            pressures: vec![0.0; n],
-        };
-        for slot in 0..n {
-            let id = p.ids[slot] as usize;
-            frame.positions[id] = p.x[slot].into();
-            frame.velocities[id] = p.v[slot].into();
-            frame.densities[id] = p.density[slot];
-            frame.pressures[id] = p.pressure[slot];
-        }
-        frame
+        Frame::in_id_order(self.step, self.time, &p.ids[..self.len()], |k| {
+            (p.x[k].into(), p.v[k].into(), p.density[k], p.pressure[k])
+        })
     }
 
     /// Advances the simulation by one time step. The neighbourhood (bin into the grid,
