@@ -149,7 +149,11 @@ fn own_fields(kind: &str) -> &'static [&'static str] {
 }
 
 fn runner() -> Runner {
-    let dir = std::env::temp_dir().join(format!("droplet-view-fuzz-{}", std::process::id()));
+    // One folder per call: the tests run in parallel, and a file another test is rewriting
+    // can be read half-written (CI saw an empty ball.toml once).
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("droplet-view-fuzz-{}-{call}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("ball.toml");
     std::fs::write(

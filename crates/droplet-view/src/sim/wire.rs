@@ -143,7 +143,9 @@ mod tests {
     use droplet::backend::Threads;
 
     fn runner(tag: &str, text: &str) -> Runner {
-        let dir = std::env::temp_dir().join(format!("droplet-view-wire-{}", std::process::id()));
+        // One folder per test: the scan below must not read another test's half-written file.
+        let dir =
+            std::env::temp_dir().join(format!("droplet-view-wire-{}-{tag}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join(format!("{tag}.toml"));
         std::fs::write(&path, text).unwrap();
