@@ -13,9 +13,10 @@ impl Simulation {
     /// force bound $0.25\sqrt{h / a_{max}}$ (Monaghan 1992) with the current speeds and
     /// the last step's accelerations, and the viscous bound
     /// ([`Params::viscous_time_step`]), clamped to the configured range. With
-    /// `speed_within_step` (DFSPH's sub-step) it bounds the speed the step will reach, $|v + \Delta t\,a|$ with the last step's $a$ and
-    /// $\Delta t$ (as BK17's implementation in SPlisHSPlasH does): a falling or impacting
-    /// particle's speed grows within the step.
+    /// `speed_within_step` (DFSPH's sub-step, after its force pass) it bounds the speed the
+    /// step will reach, $|v + \Delta t\,a|$ with this step's non-pressure $a$ and the last
+    /// step's $\Delta t$ (as BK17's implementation in SPlisHSPlasH does): a falling or
+    /// impacting particle's speed grows within the step.
     pub(super) fn adapt_time_step(&mut self, speed_within_step: bool) {
         if self.params.adaptive_time_step.is_some() {
             let p = &self.particles;

@@ -1,6 +1,6 @@
 //! DFSPH's sub-step (Bender & Koschier 2017, Algorithm 1 in the order of SPlisHSPlasH's
 //! implementation): densities and the factors $\alpha_i$, the divergence solve on the
-//! current velocities, the time step, the non-pressure forces, the constant-density solve
+//! current velocities, the non-pressure forces, the time step, the constant-density solve
 //! on $v^* = v + \Delta t\,a_{non-pressure}$, symplectic Euler. The solves themselves are
 //! in [`crate::solver::dfsph`]; this file feeds them the engine's arrays.
 
@@ -27,10 +27,13 @@ impl SubStep for Dfsph {
         let divergence = sim.timed(Stage::PressureSolve, |s| {
             solve_divergence(s, &mut self.scratch)
         });
-        // BK17 bound the speed the step reaches, |v + dt a|.
-        sim.timed(Stage::Integration, |s| s.adapt_time_step(true));
         sim.timed(Stage::SurfaceTension, Simulation::compute_surface_forces);
         sim.timed(Stage::Forces, Simulation::compute_accelerations);
+        // BK17 bound the speed the step reaches, |v + dt a| with this step's non-pressure
+        // acceleration (as SPlisHSPlasH orders it). Before, this ran ahead of the force
+        // pass, where the acceleration array held the counting sort's scratch (the last
+        // step's velocities in the old order), so the bound read |v + dt v_old|.
+        sim.timed(Stage::Integration, |s| s.adapt_time_step(true));
         let density = sim.timed(Stage::PressureSolve, |s| {
             solve_density(s, &mut self.scratch, divergence_dt)
         });
