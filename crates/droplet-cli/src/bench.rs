@@ -32,10 +32,12 @@ pub struct BenchArgs {
     /// 5 ms; DFSPH to 0.1 % average density error).
     #[arg(long, default_value = "muller2003", value_parser = ["muller2003", "wcsph", "dfsph"])]
     pub solver: String,
-    /// Backend: `cpu` (the default) or `gpu` (wgpu compute: the seed's solver and WCSPH
-    /// with plane walls). With `gpu` the stage times are GPU timestamps where the adapter
-    /// has them (forces includes the integration, which runs in the same kernel; integ is
-    /// the reduction of the step's figures), and the memory column is GPU memory.
+    /// Backend: `cpu` (the default) or `gpu` (wgpu compute: the seed's solver, WCSPH and
+    /// DFSPH with plane walls). With `gpu` the stage times are GPU timestamps where the
+    /// adapter has them (forces includes the integration, which runs in the same kernel;
+    /// integ is the reduction of the step's figures; with DFSPH only sort and density are
+    /// timestamps, the solves, forces and integration host wall time of their submissions),
+    /// and the memory column is GPU memory.
     #[arg(long, value_enum, default_value_t = droplet::BackendKind::Cpu)]
     pub backend: droplet::BackendKind,
     /// Box walls: `planes` (the seed's reflecting planes) or `particles` (Akinci et al.

@@ -79,8 +79,8 @@ struct ViewArgs {
     /// Simulation threads (0 = one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
-    /// Backend: `cpu` (the default) or `gpu` (wgpu compute: the seed's solver and WCSPH
-    /// with plane walls; a scene it does not support is refused with the method's name,
+    /// Backend: `cpu` (the default) or `gpu` (wgpu compute: the seed's solver, WCSPH and
+    /// DFSPH with plane walls; a scene it does not support is refused with the method's name,
     /// also when picked in the page). docs/gpu.md.
     #[arg(long, value_enum, default_value_t = droplet::BackendKind::Cpu)]
     backend: droplet::BackendKind,

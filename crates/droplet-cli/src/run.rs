@@ -46,8 +46,8 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// Backend: `cpu` (the default: every method, multi-threaded) or `gpu` (wgpu compute
-    /// on the first Vulkan, Metal or DX12 adapter: the seed's solver and WCSPH, colour-field
-    /// surface tension, plane walls; anything else is refused by name). docs/gpu.md.
+    /// on the first Vulkan, Metal or DX12 adapter: the seed's solver, WCSPH and DFSPH,
+    /// colour-field surface tension, plane walls; anything else is refused by name). docs/gpu.md.
     #[arg(long, value_enum, default_value_t = BackendKind::Cpu)]
     pub backend: BackendKind,
     /// Write no frames, only summary.json (for timing runs).

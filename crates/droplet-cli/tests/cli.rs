@@ -281,8 +281,8 @@ fn the_gpu_backend_refuses_what_it_lacks_by_name() {
     let dir = tempfile::tempdir().unwrap();
     let scene = write(
         dir.path(),
-        "dfsph.toml",
-        &format!("{SMALL}[solver]\npressure = \"dfsph\"\n"),
+        "walls.toml",
+        &format!("{SMALL}[boundary]\nwalls = \"particles\"\n"),
     );
     let result = droplet()
         .args([
@@ -299,9 +299,66 @@ fn the_gpu_backend_refuses_what_it_lacks_by_name() {
     assert!(!result.status.success());
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(
-        stderr.contains("the gpu backend does not support pressure solver \"dfsph\""),
+        stderr.contains("the gpu backend does not support walls \"particles\""),
         "{stderr}"
     );
+}
+
+#[test]
+fn dfsph_runs_and_benches_on_the_gpu_backend() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write(
+        dir.path(),
+        "dfsph.toml",
+        &format!("{SMALL}[solver]\npressure = \"dfsph\"\n"),
+    );
+    let out = dir.path().join("out");
+    let result = droplet()
+        .args([
+            "run",
+            scene.to_str().unwrap(),
+            "--backend",
+            "gpu",
+            "--steps",
+            "10",
+        ])
+        .args(["--every", "10", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    if !result.status.success() && no_gpu_adapter(&stderr) {
+        return;
+    }
+    assert!(result.status.success(), "{stderr}");
+    let positions = droplet::io::ply::read_positions(&out.join("frame_000001.ply")).unwrap();
+    assert_eq!(positions.len(), 1000);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "completed");
+    assert_eq!(summary["particles_lost"], 0);
+    // The bench reports the solves' iterations (the density solve runs at least its
+    // min_iterations = 2 per step, the divergence solve at least 1).
+    let bench = droplet()
+        .args(["bench", "--backend", "gpu", "--solver", "dfsph"])
+        .args([
+            "--particles",
+            "2000",
+            "--steps",
+            "3",
+            "--warmup",
+            "1",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        bench.status.success(),
+        "{}",
+        String::from_utf8_lossy(&bench.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&bench.stdout).unwrap();
+    assert!(v[0]["density_iterations_per_step"].as_f64().unwrap() >= 2.0);
+    assert!(v[0]["divergence_iterations_per_step"].as_f64().unwrap() >= 1.0);
 }
 
 #[test]

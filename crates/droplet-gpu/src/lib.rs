@@ -35,16 +35,19 @@
 use bytemuck::{Pod, Zeroable};
 use droplet::backend::{Backend, BackendKind, Capabilities, Control, Diagnostics, Threads};
 use droplet::boundary::WallModel;
-use droplet::kernel::{DensityKernel, Poly6, Spiky, Viscosity};
+use droplet::kernel::{CubicSpline, DensityKernel, Poly6, Spiky, Viscosity};
 use droplet::params::{GravityMode, Params, ViscosityKernel};
 use droplet::report::{BlowUp, Frame, StageTimings, StepReport};
-use droplet::solver::PressureSolver;
+use droplet::solver::SolveReport;
+use droplet::solver::{PressureSolver, dfsph};
 use droplet::surface::SurfaceTensionMethod;
 use droplet::{BuildError, CubeBox, Real, Setup};
 use glam::{Mat3A, Vec3A, Vec4};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 use wgpu::util::DeviceExt;
+
+mod dfsph_gpu;
 
 const BACKEND: &str = "gpu";
 /// Invocations per workgroup of every kernel.
@@ -65,13 +68,18 @@ pub fn build(
     }
 }
 
-/// What the GPU backend implements: the seed's solver and WCSPH, the colour field (and
-/// any method at `surface_tension = 0`, which then adds nothing), reflecting plane walls,
-/// no obstacles; Müller's and the poly6 viscosity Laplacians, the poly6 density kernel,
-/// the fixed and the adaptive time step.
+/// What the GPU backend implements: the seed's solver, WCSPH and DFSPH, the colour field
+/// (and any method at `surface_tension = 0`, which then adds nothing), reflecting plane
+/// walls (DFSPH's half spaces), no obstacles; Müller's, the poly6 and Ihmsen's viscosity,
+/// the poly6 density kernel (the cubic spline with DFSPH), the fixed and the adaptive time
+/// step.
 pub fn capabilities() -> Capabilities {
     Capabilities::new(
-        vec![PressureSolver::Muller2003, PressureSolver::Wcsph],
+        vec![
+            PressureSolver::Muller2003,
+            PressureSolver::Wcsph,
+            PressureSolver::Dfsph,
+        ],
         vec![SurfaceTensionMethod::ColorField],
         vec![WallModel::Planes],
         false,
@@ -117,16 +125,19 @@ pub fn check_supported(
             },
             e => e,
         })?;
-    if params.viscosity_kernel == ViscosityKernel::Ihmsen2014 {
+    // The kernel the scene builder pairs with each solver (scene/build.rs).
+    let paired = match params.pressure_solver {
+        PressureSolver::Dfsph => DensityKernel::CubicSpline,
+        PressureSolver::Muller2003 | PressureSolver::Wcsph => DensityKernel::Poly6,
+    };
+    if params.density_kernel != paired {
         return Err(unsupported(
-            "viscosity kernel \"ihmsen2014\"".into(),
-            "\"muller2003\", \"poly6\"",
-        ));
-    }
-    if params.density_kernel != DensityKernel::Poly6 {
-        return Err(unsupported(
-            "the cubic-spline density kernel".into(),
-            "the poly6 density kernel",
+            format!(
+                "the {:?} density kernel with the pressure solver {}",
+                params.density_kernel,
+                serde_json::to_string(&params.pressure_solver).unwrap_or_default()
+            ),
+            "poly6 with muller2003 and wcsph, the cubic spline with dfsph",
         ));
     }
     Ok(())
@@ -155,6 +166,11 @@ struct Uniforms {
     omega: [f32; 4],
     to_box: [[f32; 4]; 3],
     to_world: [[f32; 4]; 3],
+    cubic: [f32; 4],
+    dfsph: [f32; 4],
+    viscous: [f32; 4],
+    wall_to_box: [[f32; 4]; 3],
+    wall_to_world: [[f32; 4]; 3],
 }
 
 /// One workgroup's (or the whole step's) figures (`Partial` in shaders/partial.wgsl).
@@ -284,6 +300,13 @@ struct Timestamps {
     period_ns: f32,
 }
 
+impl Timestamps {
+    /// The seconds between query `2 k` and `2 k + 1` of resolved `ticks`.
+    fn seconds(&self, ticks: &[u64], k: usize) -> f64 {
+        ticks[2 * k + 1].saturating_sub(ticks[2 * k]) as f64 * f64::from(self.period_ns) * 1e-9
+    }
+}
+
 /// The state read back from the GPU, in slot order.
 #[derive(Debug)]
 struct State {
@@ -321,6 +344,8 @@ pub struct GpuBackend {
     average_neighbours: f64,
     timings: StageTimings,
     cache: Mutex<Option<Arc<State>>>,
+    /// DFSPH's buffers and passes, when the scene's solver is DFSPH.
+    dfsph: Option<dfsph_gpu::Dfsph>,
 }
 
 fn backend_error(message: impl Into<String>) -> BuildError {
@@ -357,6 +382,14 @@ fn bind_group(
     pipeline: &wgpu::ComputePipeline,
     entries: &[(u32, &wgpu::Buffer)],
 ) -> wgpu::BindGroup {
+    bind_group_with_layout(device, &pipeline.get_bind_group_layout(0), entries)
+}
+
+fn bind_group_with_layout(
+    device: &wgpu::Device,
+    layout: &wgpu::BindGroupLayout,
+    entries: &[(u32, &wgpu::Buffer)],
+) -> wgpu::BindGroup {
     let entries: Vec<_> = entries
         .iter()
         .map(|&(binding, buffer)| wgpu::BindGroupEntry {
@@ -366,7 +399,7 @@ fn bind_group(
         .collect();
     device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: None,
-        layout: &pipeline.get_bind_group_layout(0),
+        layout,
         entries: &entries,
     })
 }
@@ -479,6 +512,12 @@ impl GpuBackend {
         );
         let shape = GridShape::new(&setup.container, setup.params.support_radius, binding / 4)?;
         let grid = Self::grid(&device, &pipelines, &buffers, shape, max_dim);
+        let dfsph = (setup.params.pressure_solver == PressureSolver::Dfsph).then(|| {
+            let (gx, gy) = groups(n, max_dim);
+            let mut d = dfsph_gpu::Dfsph::new(&device, &setup.params, n, gx * gy);
+            d.bind(&device, &buffers, &grid);
+            d
+        });
         let timestamps = has_timestamps.then(|| Timestamps {
             set: device.create_query_set(&wgpu::QuerySetDescriptor {
                 label: Some("stage timestamps"),
@@ -522,6 +561,7 @@ impl GpuBackend {
             average_neighbours: 0.0,
             timings: StageTimings::default(),
             cache: Mutex::new(None),
+            dfsph,
         };
         // Sorted, with densities and pressures of the initial state, as the CPU builds it
         // (frame 0 carries real values).
@@ -552,6 +592,8 @@ impl GpuBackend {
                 common,
                 neighbours,
                 partial,
+                include_str!("shaders/pair_terms.wgsl"),
+                include_str!("shaders/walls.wgsl"),
                 include_str!("shaders/forces.wgsl"),
             ],
         );
@@ -795,19 +837,30 @@ impl GpuBackend {
         }
     }
 
-    /// The uniforms of a step with time step `dt` and the container's current pose.
-    fn uniforms(&self, dt: Real) -> Uniforms {
+    /// The uniforms of a step with time step `dt`, the container's current pose for the
+    /// clamp and `walls`' pose for DFSPH's half spaces; `divergence_dt` is the time step of
+    /// DFSPH's divergence solve (the last step's).
+    fn uniforms(&self, dt: Real, walls: &CubeBox, divergence_dt: Real) -> Uniforms {
         let p = &self.params;
         let h = p.support_radius;
         let (poly6, spiky, visc) = (Poly6::new(h), Spiky::new(h), Viscosity::new(h));
+        let cubic = CubicSpline::new(h);
         let c = &self.container;
         // As CubeBox::frame builds them.
-        let to_box = Mat3A::from_quat(c.orientation.inverse());
-        let to_world = Mat3A::from_quat(c.orientation);
         let col = |m: Mat3A, k: usize| {
             let v = m.col(k);
             [v.x, v.y, v.z, 0.0]
         };
+        let rotations = |b: &CubeBox| {
+            let to_box = Mat3A::from_quat(b.orientation.inverse());
+            let to_world = Mat3A::from_quat(b.orientation);
+            (
+                [col(to_box, 0), col(to_box, 1), col(to_box, 2)],
+                [col(to_world, 0), col(to_world, 1), col(to_world, 2)],
+            )
+        };
+        let (to_box, to_world) = rotations(c);
+        let (wall_to_box, wall_to_world) = rotations(walls);
         let g = self.gravity();
         let s = &self.grid.shape;
         Uniforms {
@@ -823,8 +876,9 @@ impl GpuBackend {
                 _ => 0,
             },
             viscosity_kernel: match p.viscosity_kernel {
+                ViscosityKernel::Muller2003 => 0,
                 ViscosityKernel::Poly6 => 1,
-                _ => 0,
+                ViscosityKernel::Ihmsen2014 => 2,
             },
             clamp_negative: p.clamp_negative_pressure as u32,
             surface: (p.surface_tension > 0.0) as u32,
@@ -852,8 +906,24 @@ impl GpuBackend {
                 c.angular_velocity.z,
                 0.0,
             ],
-            to_box: [col(to_box, 0), col(to_box, 1), col(to_box, 2)],
-            to_world: [col(to_world, 0), col(to_world, 1), col(to_world, 2)],
+            to_box,
+            to_world,
+            cubic: [
+                cubic.normalisation(),
+                cubic.inverse_support_radius(),
+                droplet::viscosity::EPSILON * h * h,
+                dfsph::alpha_floor(p.particle_mass, &cubic),
+            ],
+            dfsph: [
+                divergence_dt,
+                divergence_dt / dt,
+                // Boundary particles are refused, so the walls are always half spaces.
+                1.0,
+                dfsph::MIN_DIVERGENCE_NEIGHBOURS as f32,
+            ],
+            viscous: [droplet::viscosity::FACTOR, 0.0, 0.0, 0.0],
+            wall_to_box,
+            wall_to_world,
         }
     }
 
@@ -871,8 +941,9 @@ impl GpuBackend {
         pass.dispatch_workgroups(x, y, 1);
     }
 
-    /// Stage 1: counts, prefix sum, scatter (ids from `ids_current` to the other buffer).
-    fn encode_sort(&self, encoder: &mut wgpu::CommandEncoder) {
+    /// Stage 1: counts, prefix sum, scatter (ids from `ids_current` to the other buffer);
+    /// DFSPH's warm-start pressures with them.
+    fn encode_sort(&self, encoder: &mut wgpu::CommandEncoder, dfsph: Option<&dfsph_gpu::Dfsph>) {
         let max_dim = self.limits.max_compute_workgroups_per_dimension;
         let particles = groups(self.n, max_dim);
         encoder.clear_buffer(&self.grid.counts, 0, None);
@@ -898,10 +969,18 @@ impl GpuBackend {
         pass.set_pipeline(&self.pipelines.scatter);
         pass.set_bind_group(0, &self.grid.scatter[self.ids_current], &[]);
         Self::dispatch(&mut pass, particles);
+        drop(pass);
+        if let Some(d) = dfsph {
+            d.encode_scatter(encoder, particles);
+        }
     }
 
-    fn encode_density(&self, encoder: &mut wgpu::CommandEncoder) {
+    /// Stage 2: the density pass (DFSPH's, with `G_i` and `alpha_i`, if given).
+    fn encode_density(&self, encoder: &mut wgpu::CommandEncoder, dfsph: Option<&dfsph_gpu::Dfsph>) {
         let max_dim = self.limits.max_compute_workgroups_per_dimension;
+        if let Some(d) = dfsph {
+            return d.encode_density(encoder, groups(self.n, max_dim), self.timestamp_writes(1));
+        }
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("density"),
             timestamp_writes: self.timestamp_writes(1),
@@ -914,13 +993,14 @@ impl GpuBackend {
     /// The initial sort and density pass of a new backend; the sorted copy becomes the
     /// state.
     fn sort_and_density_only(&mut self) {
-        let u = self.uniforms(self.params.time_step);
+        let dt = self.params.time_step;
+        let u = self.uniforms(dt, &self.container, dt);
         self.queue
             .write_buffer(&self.buffers.uniforms, 0, bytemuck::bytes_of(&u));
         let mut encoder = self.device.create_command_encoder(&Default::default());
         if self.n > 0 {
-            self.encode_sort(&mut encoder);
-            self.encode_density(&mut encoder);
+            self.encode_sort(&mut encoder, self.dfsph.as_ref());
+            self.encode_density(&mut encoder, self.dfsph.as_ref());
             let bytes = 16 * u64::from(self.n);
             encoder.copy_buffer_to_buffer(&self.buffers.x[1], 0, &self.buffers.x[0], 0, bytes);
             encoder.copy_buffer_to_buffer(&self.buffers.v[1], 0, &self.buffers.v[0], 0, bytes);
@@ -1008,7 +1088,7 @@ impl GpuBackend {
     /// GPU memory the backend allocated (bytes): particle buffers, grid and scan levels,
     /// staging.
     pub fn gpu_memory_bytes(&self) -> u64 {
-        self.buffers.bytes + self.grid.bytes
+        self.buffers.bytes + self.grid.bytes + self.dfsph.as_ref().map_or(0, |d| d.bytes)
     }
 
     /// The adaptive time step (if enabled), as the CPU's `adapt_time_step`: the CFL bound
@@ -1021,6 +1101,145 @@ impl GpuBackend {
         {
             self.params.time_step = dt;
         }
+    }
+
+    /// The seed's and WCSPH's step: the adaptive time step on the host, the box turned,
+    /// four passes, the step's figures read back (32 bytes, and the timestamps).
+    fn step_state_equation(&mut self) -> Result<StepReport, BlowUp> {
+        let t0 = Instant::now();
+        self.adapt_time_step();
+        let dt = self.params.time_step;
+        self.container.advance(dt);
+        let u = self.uniforms(dt, &self.container, dt);
+        self.queue
+            .write_buffer(&self.buffers.uniforms, 0, bytemuck::bytes_of(&u));
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        let max_dim = self.limits.max_compute_workgroups_per_dimension;
+        if self.n > 0 {
+            self.encode_sort(&mut encoder, None);
+            self.encode_density(&mut encoder, None);
+            {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("forces and integration"),
+                    timestamp_writes: self.timestamp_writes(2),
+                });
+                pass.set_pipeline(&self.pipelines.forces);
+                pass.set_bind_group(0, &self.grid.forces, &[]);
+                Self::dispatch(&mut pass, groups(self.n, max_dim));
+            }
+            self.encode_reduce(&mut encoder, self.timestamp_writes(3));
+            self.encode_timestamps(&mut encoder, QUERIES);
+        }
+        self.queue.submit([encoder.finish()]);
+        if self.n > 0 {
+            self.ids_current = 1 - self.ids_current;
+        }
+        self.invalidate();
+        let (total, ticks) = self.read_figures();
+        match (&self.timestamps, ticks) {
+            (Some(t), Some(ticks)) => {
+                let seconds = |k: usize| t.seconds(&ticks, k);
+                self.timings.grid_and_sort += seconds(0);
+                self.timings.density += seconds(1);
+                self.timings.forces += seconds(2);
+                self.timings.integration += seconds(3);
+            }
+            _ => self.timings.forces += t0.elapsed().as_secs_f64(),
+        }
+        self.finish_step(dt, total, None, None)
+    }
+
+    /// The reduce pass over the per-workgroup figures and their copy to the staging
+    /// buffer.
+    fn encode_reduce(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
+    ) {
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("reduce"),
+                timestamp_writes: timestamps,
+            });
+            pass.set_pipeline(&self.pipelines.reduce);
+            pass.set_bind_group(0, &self.reduce, &[]);
+            pass.dispatch_workgroups(1, 1, 1);
+        }
+        let psize = std::mem::size_of::<Partial>() as u64;
+        encoder.copy_buffer_to_buffer(
+            &self.buffers.total,
+            0,
+            &self.buffers.stats_staging,
+            0,
+            psize,
+        );
+    }
+
+    /// Resolves the first `queries` timestamps into the staging buffer (at byte 256).
+    fn encode_timestamps(&self, encoder: &mut wgpu::CommandEncoder, queries: u32) {
+        if let Some(t) = &self.timestamps {
+            encoder.resolve_query_set(&t.set, 0..queries, &t.resolve, 0);
+            encoder.copy_buffer_to_buffer(
+                &t.resolve,
+                0,
+                &self.buffers.stats_staging,
+                256,
+                8 * u64::from(queries),
+            );
+        }
+    }
+
+    /// The reduced figures and the timestamps' ticks from the staging buffer (waits for
+    /// the GPU).
+    fn read_figures(&self) -> (Partial, Option<Vec<u64>>) {
+        let bytes = if self.n > 0 {
+            self.map_read(&self.buffers.stats_staging, 256 + 8 * u64::from(QUERIES))
+        } else {
+            Vec::new()
+        };
+        let total: Partial = bytes
+            .get(..std::mem::size_of::<Partial>())
+            .map(bytemuck::pod_read_unaligned)
+            .unwrap_or(Partial {
+                first_bad: u32::MAX,
+                ..Partial::default()
+            });
+        let ticks = bytes
+            .get(256..256 + 8 * QUERIES as usize)
+            .map(bytemuck::pod_collect_to_vec);
+        (total, ticks)
+    }
+
+    /// The step's report from its figures: the adaptive step's inputs kept, the count and
+    /// clock advanced, the blow-up checks.
+    fn finish_step(
+        &mut self,
+        dt: Real,
+        total: Partial,
+        density_solve: Option<SolveReport>,
+        divergence_solve: Option<SolveReport>,
+    ) -> Result<StepReport, BlowUp> {
+        self.max_speed = total.max_speed;
+        self.max_acceleration = total.max_acceleration;
+        self.average_neighbours = f64::from(total.neighbours) / f64::from(self.n.max(1));
+        self.step += 1;
+        self.time += dt as f64;
+        let cfl = self.params.cfl_time_step(total.max_speed);
+        let report = StepReport {
+            max_speed: total.max_speed,
+            max_density_error: total.max_density_error,
+            average_density_error: total.sum_density_error / self.n.max(1) as Real,
+            time_step: dt,
+            density_solve,
+            divergence_solve,
+            cfl_exceeded: dt > cfl,
+            cfl_time_step: cfl,
+            wall_clamps: total.wall_clamps as usize,
+            ..StepReport::default()
+        };
+        self.last_report = report;
+        self.blow_up(total.first_bad, &report)?;
+        Ok(report)
     }
 
     fn blow_up(&self, bad: u32, report: &StepReport) -> Result<(), BlowUp> {
@@ -1078,109 +1297,13 @@ impl Backend for GpuBackend {
         capabilities()
     }
 
-    /// One step: the adaptive time step on the host, the box turned, four passes, the
-    /// step's figures read back (32 bytes, and the timestamps).
+    /// One step: the seed's and WCSPH's (below) or DFSPH's (`dfsph_gpu.rs`).
     fn step(&mut self) -> Result<StepReport, BlowUp> {
-        let t0 = Instant::now();
-        self.adapt_time_step();
-        let dt = self.params.time_step;
-        self.container.advance(dt);
-        let u = self.uniforms(dt);
-        self.queue
-            .write_buffer(&self.buffers.uniforms, 0, bytemuck::bytes_of(&u));
-        let mut encoder = self.device.create_command_encoder(&Default::default());
-        let max_dim = self.limits.max_compute_workgroups_per_dimension;
-        if self.n > 0 {
-            self.encode_sort(&mut encoder);
-            self.encode_density(&mut encoder);
-            {
-                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("forces and integration"),
-                    timestamp_writes: self.timestamp_writes(2),
-                });
-                pass.set_pipeline(&self.pipelines.forces);
-                pass.set_bind_group(0, &self.grid.forces, &[]);
-                Self::dispatch(&mut pass, groups(self.n, max_dim));
-            }
-            {
-                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("reduce"),
-                    timestamp_writes: self.timestamp_writes(3),
-                });
-                pass.set_pipeline(&self.pipelines.reduce);
-                pass.set_bind_group(0, &self.reduce, &[]);
-                pass.dispatch_workgroups(1, 1, 1);
-            }
-            let psize = std::mem::size_of::<Partial>() as u64;
-            encoder.copy_buffer_to_buffer(
-                &self.buffers.total,
-                0,
-                &self.buffers.stats_staging,
-                0,
-                psize,
-            );
-            if let Some(t) = &self.timestamps {
-                encoder.resolve_query_set(&t.set, 0..QUERIES, &t.resolve, 0);
-                encoder.copy_buffer_to_buffer(
-                    &t.resolve,
-                    0,
-                    &self.buffers.stats_staging,
-                    256,
-                    8 * u64::from(QUERIES),
-                );
-            }
-        }
-        self.queue.submit([encoder.finish()]);
-        if self.n > 0 {
-            self.ids_current = 1 - self.ids_current;
-        }
-        self.invalidate();
-        let bytes = if self.n > 0 {
-            self.map_read(&self.buffers.stats_staging, 256 + 8 * u64::from(QUERIES))
+        if self.dfsph.is_some() && self.n > 0 {
+            self.step_dfsph()
         } else {
-            Vec::new()
-        };
-        let total: Partial = bytes
-            .get(..std::mem::size_of::<Partial>())
-            .map(bytemuck::pod_read_unaligned)
-            .unwrap_or(Partial {
-                first_bad: u32::MAX,
-                ..Partial::default()
-            });
-        match (&self.timestamps, bytes.get(256..256 + 8 * QUERIES as usize)) {
-            (Some(t), Some(raw)) => {
-                let ticks: Vec<u64> = bytemuck::pod_collect_to_vec(raw);
-                let seconds = |k: usize| {
-                    ticks[2 * k + 1].saturating_sub(ticks[2 * k]) as f64
-                        * f64::from(t.period_ns)
-                        * 1e-9
-                };
-                self.timings.grid_and_sort += seconds(0);
-                self.timings.density += seconds(1);
-                self.timings.forces += seconds(2);
-                self.timings.integration += seconds(3);
-            }
-            _ => self.timings.forces += t0.elapsed().as_secs_f64(),
+            self.step_state_equation()
         }
-        self.max_speed = total.max_speed;
-        self.max_acceleration = total.max_acceleration;
-        self.average_neighbours = f64::from(total.neighbours) / f64::from(self.n.max(1));
-        self.step += 1;
-        self.time += dt as f64;
-        let cfl = self.params.cfl_time_step(total.max_speed);
-        let report = StepReport {
-            max_speed: total.max_speed,
-            max_density_error: total.max_density_error,
-            average_density_error: total.sum_density_error / self.n.max(1) as Real,
-            time_step: dt,
-            cfl_exceeded: dt > cfl,
-            cfl_time_step: cfl,
-            wall_clamps: total.wall_clamps as usize,
-            ..StepReport::default()
-        };
-        self.last_report = report;
-        self.blow_up(total.first_bad, &report)?;
-        Ok(report)
     }
 
     fn frame(&self) -> Frame {
@@ -1218,6 +1341,15 @@ impl Backend for GpuBackend {
             }
             Control::Params(params) => {
                 check_supported(&params, WallModel::Planes, false)?;
+                let dfsph = |p: &Params| p.pressure_solver == PressureSolver::Dfsph;
+                if dfsph(&params) != dfsph(&self.params) {
+                    return Err(BuildError::Unsupported {
+                        backend: BACKEND,
+                        what: "switching to or from the pressure solver \"dfsph\" while running"
+                            .into(),
+                        supported: "a new backend built for the other solver".into(),
+                    });
+                }
                 if params.support_radius != self.params.support_radius {
                     let binding = self
                         .limits
@@ -1232,6 +1364,14 @@ impl Backend for GpuBackend {
                         shape,
                         self.limits.max_compute_workgroups_per_dimension,
                     );
+                    if self.dfsph.is_some() {
+                        // The walls' table is per support radius (the warm start is lost).
+                        let (gx, gy) =
+                            groups(self.n, self.limits.max_compute_workgroups_per_dimension);
+                        let mut d = dfsph_gpu::Dfsph::new(&self.device, &params, self.n, gx * gy);
+                        d.bind(&self.device, &self.buffers, &self.grid);
+                        self.dfsph = Some(d);
+                    }
                 }
                 self.params = params;
             }

@@ -326,9 +326,19 @@ fn unsupported_methods_are_refused_by_name() {
         }) => format!("{what} | {supported}"),
         other => panic!("expected a refusal, got {other:?}"),
     };
-    let e = refused(&format!("{COLUMN}[solver]\npressure = \"dfsph\"\n"));
+    let e = refused(&format!(
+        "{COLUMN}[solver]\npressure = \"dfsph\"\n[boundary]\nwalls = \"particles\"\n"
+    ));
+    assert!(e.contains("walls \"particles\""), "{e}");
+    // The kernel the scene builder pairs with each solver, and no other.
+    let mut s = setup(COLUMN);
+    s.params.pressure_solver = droplet::solver::PressureSolver::Dfsph;
+    let e = match GpuBackend::new(s) {
+        Err(BuildError::Unsupported { what, .. }) => what,
+        other => panic!("expected a refusal, got {other:?}"),
+    };
     assert!(
-        e.contains("pressure solver \"dfsph\"") && e.contains("\"muller2003\", \"wcsph\""),
+        e.contains("Poly6 density kernel") && e.contains("\"dfsph\""),
         "{e}"
     );
     let e = refused(&format!("{COLUMN}[boundary]\nwalls = \"particles\"\n"));
@@ -338,11 +348,6 @@ fn unsupported_methods_are_refused_by_name() {
         e.contains("\"akinci2013\" with surface_tension > 0") && e.contains("\"color_field\""),
         "{e}"
     );
-    let e = refused(
-        &format!("{COLUMN}[material]\nviscosity_kernel = \"ihmsen2014\"\n")
-            .replace("[material]\nviscosity = 5.0\n", ""),
-    );
-    assert!(e.contains("ihmsen2014"), "{e}");
 }
 
 /// The grid search against a brute-force O(N^2) oracle: every particle's first density
@@ -454,4 +459,160 @@ fn a_blow_up_is_reported_with_the_particle_and_the_cause() {
         .expect("a 50x CFL step blows up within 100 steps");
     assert!(blow_up.particle < n, "{blow_up}");
     assert!(blow_up.to_string().contains("CFL bound"), "{blow_up}");
+}
+
+/// DFSPH on the layer of water wall to wall (the walls act as half spaces): the first
+/// density pass, then 100 steps side by side.
+#[test]
+fn dfsph_matches_the_cpu_step_by_step() {
+    let s = setup(&format!("{LAYER}[solver]\npressure = \"dfsph\"\n"));
+    let mut c = cpu(s.clone());
+    let Some(mut g) = gpu(s) else { return };
+    let relative = |a: &[f32], b: &[f32]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs() / x)
+            .fold(0.0f32, f32::max)
+    };
+    // The build's density pass on identical positions: the cubic spline's sum in another
+    // order and the walls' integrals from the GPU's table (interpolated over 1024
+    // intervals: ~1e-7). Without the walls' term the corner particles lose half their
+    // density.
+    let start = relative(&c.frame().densities, &g.frame().densities);
+    assert!(start < 1e-5, "step 0: densities differ by {start:.2e}");
+    let (mut iterations_cpu, mut iterations_gpu) = (0u32, 0u32);
+    for step in 1..=100 {
+        let (rc, rg) = (c.step().unwrap(), g.step().unwrap());
+        // The step follows max |v + dt a|, one particle's (1 %; lavapipe: equal to 4
+        // digits).
+        assert!(
+            (rc.time_step - rg.time_step).abs() <= 0.01 * rc.time_step,
+            "step {step}: dt {} (GPU) vs {} (CPU)",
+            rg.time_step,
+            rc.time_step
+        );
+        for solve in [
+            (rc.density_solve, rg.density_solve),
+            (rc.divergence_solve, rg.divergence_solve),
+        ] {
+            let (sc, sg) = (solve.0.unwrap(), solve.1.unwrap());
+            iterations_cpu += sc.iterations;
+            iterations_gpu += sg.iterations;
+            assert!(sg.converged, "step {step}: {sg:?}");
+        }
+        // The density statistics: 2 % of the CPU's value plus 1e-5 of rho_0.
+        let close = |a: f32, b: f32| (a - b).abs() <= 0.02 * a.abs() + 1e-5;
+        assert!(
+            close(rc.average_density_error, rg.average_density_error),
+            "step {step}: average density error {} (GPU) vs {} (CPU)",
+            rg.average_density_error,
+            rc.average_density_error
+        );
+    }
+    // The solves stop on the same rule: the iteration counts agree except where round-off
+    // moves an error across the tolerance (5 %; lavapipe: 625 and 625).
+    let (ic, ig) = (iterations_cpu as f64, iterations_gpu as f64);
+    assert!(
+        (ic - ig).abs() <= 0.05 * ic,
+        "iterations {ig} (GPU) vs {ic} (CPU)"
+    );
+    let after = relative(&c.frame().densities, &g.frame().densities);
+    // 1e-3 of rho_0 after 100 steps (lavapipe: 2.4e-5).
+    assert!(
+        after < 1e-3,
+        "after 100 steps: densities differ by {after:.2e}"
+    );
+    let (dc, dg) = (c.diagnostics(), g.diagnostics());
+    // The layer settles onto the floor: the floor's half space takes the weight. Its
+    // momentum against 1e-4 of m N g t, what the walls absorbed (a missing wall term
+    // lets the layer fall: 15x the CPU's momentum).
+    let scale = c.params().particle_mass as f64 * c.len() as f64 * 9.81 * c.time();
+    for k in 0..3 {
+        assert!(
+            (dc.momentum[k] - dg.momentum[k]).abs() < 1e-4 * scale,
+            "momentum {:?} (GPU) vs {:?} (CPU)",
+            dg.momentum,
+            dc.momentum
+        );
+        assert!(
+            (dc.center_of_mass[k] - dg.center_of_mass[k]).abs() < 1e-4,
+            "centre of mass {:?} (GPU) vs {:?} (CPU)",
+            dg.center_of_mass,
+            dc.center_of_mass
+        );
+    }
+    eprintln!(
+        "DFSPH, 100 steps: iterations {ig}/{ic}, densities {after:.2e}, centre of mass {:?} / {:?}",
+        dg.center_of_mass, dc.center_of_mass
+    );
+}
+
+/// DFSPH with a block thrown across a turning box (the walls move: their velocity enters
+/// the solves' density rates), Ihmsen's viscosity (DFSPH's default) and the colour field.
+#[test]
+fn dfsph_in_a_turning_box_matches_the_cpu() {
+    let text = format!(
+        "{}[container]\nsize = 0.4\nrestitution = 0.3\nangular_velocity = [0.0, 0.0, 2.0]\n\
+         [solver]\npressure = \"dfsph\"\n",
+        COLUMN
+            .replace("[container]\nsize = 0.4\nrestitution = 0.3\n", "")
+            .replace(
+                "viscosity = 5.0",
+                "viscosity = 1.0\nsurface_tension = 0.5\nsurface_tension_method = \"color_field\""
+            )
+    );
+    let mut s = setup(&text);
+    assert_eq!(
+        s.params.viscosity_kernel,
+        droplet::params::ViscosityKernel::Ihmsen2014
+    );
+    for v in &mut s.velocities {
+        *v = Vec3A::new(1.5, 0.5, 0.8);
+    }
+    let mut c = cpu(s.clone());
+    let Some(mut g) = gpu(s) else { return };
+    let n = c.len() as f64;
+    let m = c.params().particle_mass as f64;
+    for step in 1..=150 {
+        let (rc, rg) = (c.step().unwrap(), g.step().unwrap());
+        // One particle's speed sets the step: after the splash (step ~100) round-off has
+        // moved single particles apart, and the statistics below take over.
+        assert!(
+            step > 100 || (rc.time_step - rg.time_step).abs() <= 0.01 * rc.time_step,
+            "step {step}: dt {} (GPU) vs {} (CPU)",
+            rg.time_step,
+            rc.time_step
+        );
+        if step % 25 == 0 {
+            let (dc, dg) = (c.diagnostics(), g.diagnostics());
+            // As the seed's thrown block: 1 % of its initial momentum, 2 mm.
+            let scale = m * n * 1.8;
+            for k in 0..3 {
+                assert!(
+                    (dc.momentum[k] - dg.momentum[k]).abs() < 0.01 * scale,
+                    "step {step}: momentum {:?} (GPU) vs {:?} (CPU)",
+                    dg.momentum,
+                    dc.momentum
+                );
+                assert!(
+                    (dc.center_of_mass[k] - dg.center_of_mass[k]).abs() < 2e-3,
+                    "step {step}: centre of mass {:?} (GPU) vs {:?} (CPU)",
+                    dg.center_of_mass,
+                    dc.center_of_mass
+                );
+            }
+            assert_eq!(dg.particles_outside, 0);
+        }
+    }
+    assert!(g.container().orientation.to_axis_angle().1 > 0.1);
+    let (fc, fg) = (c.surface_flags(), g.surface_flags());
+    let (sc, sg) = (
+        fc.iter().filter(|&&f| f == 1).count() as f64,
+        fg.iter().filter(|&&f| f == 1).count() as f64,
+    );
+    // The colour field's surface: the same count within 5 %.
+    assert!(
+        sc > 0.0 && (sc - sg).abs() <= 0.05 * sc,
+        "surface particles {sg} (GPU) vs {sc} (CPU)"
+    );
 }

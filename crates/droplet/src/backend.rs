@@ -25,8 +25,8 @@ pub enum BackendKind {
     /// The CPU engine: every method, multi-threaded.
     #[default]
     Cpu,
-    /// The wgpu compute backend (crate `droplet-gpu`): the seed's method and WCSPH with
-    /// reflecting box walls; this crate cannot build it (the GPU crate depends on this
+    /// The wgpu compute backend (crate `droplet-gpu`): the seed's method, WCSPH and DFSPH
+    /// with plane box walls; this crate cannot build it (the GPU crate depends on this
     /// one): front ends call `droplet_gpu::build`.
     Gpu,
 }

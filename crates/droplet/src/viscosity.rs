@@ -31,10 +31,10 @@ use crate::{boundary::BoundaryParticles, kernel::CubicSpline, neighbours::Neighb
 use glam::Vec3A;
 
 /// $2(d + 2)$ for three dimensions.
-pub(crate) const FACTOR: Real = 10.0;
+pub const FACTOR: Real = 10.0;
 
 /// The denominator's regularisation $0.01 h^2$, as a fraction of $h^2$.
-pub(crate) const EPSILON: Real = 0.01;
+pub const EPSILON: Real = 0.01;
 
 /// What the scalar reference reads (slot order).
 #[cfg(test)]

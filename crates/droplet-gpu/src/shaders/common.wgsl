@@ -12,7 +12,7 @@ struct Sim {
     eos: u32,
     // 0: the seed's symmetric spiky pressure force, 1: WCSPH's poly6 form.
     pressure_force: u32,
-    // 0: Müller 2003's viscosity Laplacian, 1: the poly6 Laplacian.
+    // 0: Müller 2003's viscosity Laplacian, 1: the poly6 Laplacian, 2: Ihmsen et al. 2014.
     viscosity_kernel: u32,
     clamp_negative: u32,
     // 1: the colour-field surface tension (sigma > 0).
@@ -41,6 +41,23 @@ struct Sim {
     to_world0: vec4<f32>,
     to_world1: vec4<f32>,
     to_world2: vec4<f32>,
+    // The cubic spline (DFSPH's kernel, Ihmsen's viscosity): k = 8 / (pi h^3), 1 / h, the
+    // viscosity's eps h^2, the smallest denominator of DFSPH's alpha.
+    cubic: vec4<f32>,
+    // DFSPH: the divergence solve's time step (the last step's), its ratio to this step's,
+    // 1 if the walls act as half spaces, the neighbours a particle needs to take part in
+    // the divergence solve.
+    dfsph: vec4<f32>,
+    // x: Ihmsen's viscosity factor 2 (d + 2).
+    viscous: vec4<f32>,
+    // The box's rotations at the pose before this step's turn (DFSPH's walls act in the
+    // solves at that pose; to_box/to_world above are the pose after it, for the clamp).
+    wall_to_box0: vec4<f32>,
+    wall_to_box1: vec4<f32>,
+    wall_to_box2: vec4<f32>,
+    wall_to_world0: vec4<f32>,
+    wall_to_world1: vec4<f32>,
+    wall_to_world2: vec4<f32>,
 }
 
 const WG: u32 = 256u;

@@ -150,7 +150,7 @@ pub struct DfsphInput<'a> {
 
 impl DfsphInput<'_> {
     /// $\nabla W_{ij}$ of the density kernel (see the module docs).
-    #[inline(always)]
+    #[cfg(test)]
     fn grad(&self, x_ij: Vec3A) -> Vec3A {
         self.kernel.gradient(x_ij, x_ij.length())
     }
@@ -222,11 +222,7 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
             }
         });
     let gradients = &scratch.gradients;
-    // A particle with (almost) no neighbours would get a huge factor; like SPlisHSPlasH we
-    // leave it uncorrected below a small fraction of the value for a full neighbourhood,
-    // m^2 |grad W|^2 at r = h/2 times 10.
-    let r = 0.5 * input.kernel.support_radius();
-    let reference = 10.0 * (input.mass * input.grad(Vec3A::new(r, 0.0, 0.0)).x).powi(2);
+    let floor = alpha_floor(input.mass, &input.kernel);
     (&mut scratch.alpha[..], &mut scratch.grad_sum[..])
         .into_par_iter()
         .enumerate()
@@ -242,12 +238,22 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
             input.for_each_wall(gradients, i, input.x[i], |g, _| sum_grad += g);
             let denominator = sum_grad.length_squared() + sum_sq;
             *grad_sum = sum_grad;
-            *alpha = if denominator > 1e-3 * reference {
+            *alpha = if denominator > floor {
                 1.0 / denominator
             } else {
                 0.0
             };
         });
+}
+
+/// The smallest denominator of $\alpha_i$ that gets a factor: a particle with (almost) no
+/// neighbours would get a huge one; like SPlisHSPlasH we leave it uncorrected below a small
+/// fraction of the value for a full neighbourhood, $10^{-3}$ of 10 $m^2|\nabla W|^2$ at
+/// $r = h/2$. (Every backend's.)
+pub fn alpha_floor(mass: Real, kernel: &CubicSpline) -> Real {
+    let r = 0.5 * kernel.support_radius();
+    let reference = 10.0 * (mass * kernel.gradient(Vec3A::new(r, 0.0, 0.0), r).x).powi(2);
+    1e-3 * reference
 }
 
 /// Average of `f(i)` over `0..n`, summed in fixed chunks (deterministic).
@@ -324,7 +330,7 @@ fn density_rate(input: &DfsphInput, gradients: &PairGradients, v: &[Vec3A], i: u
 /// undamped Jacobi overshoots: with it (the original per-iteration form of BK17's
 /// algorithms) the resting layer of issue #13 kept 0.12-0.16 m/s of noise and lost up to
 /// 8 % of its density at 10 Pa s. 0.5 is the value of IISPH (Ihmsen et al. 2014).
-const JACOBI_RELAXATION: Real = 0.5;
+pub const JACOBI_RELAXATION: Real = 0.5;
 
 /// Fraction of the previous step's pressure a solve starts from (BK17 sec. 4.3's warm
 /// start; see docs/method.md for the measurement behind the value).
@@ -332,7 +338,7 @@ pub const WARM_START: Real = 0.5;
 
 /// Neighbours (fluid and solid) below which a particle takes no part in the divergence
 /// solve: its velocity divergence is not resolved (particle deficiency at a free surface).
-const MIN_DIVERGENCE_NEIGHBOURS: usize = 20;
+pub const MIN_DIVERGENCE_NEIGHBOURS: usize = 20;
 
 /// Solves $A q = -$`excess` for $q = p/\rho^2 \ge 0$ by relaxed Jacobi iterations, where
 /// $(A q)_i = \Delta t^2 \left(\sum_j m_j (a_i - a_j) \cdot \nabla W_{ij} + \sum_b a_i \cdot g_b\right)$
