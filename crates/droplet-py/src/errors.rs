@@ -79,7 +79,10 @@ pub fn blow_up(py: Python<'_>, b: &droplet::BlowUp) -> PyErr {
 /// The Python error of a backend that could not be built or a control it refused.
 pub fn build_error(e: &droplet::BuildError) -> PyErr {
     match e {
-        droplet::BuildError::Threads { .. } => PyRuntimeError::new_err(e.to_string()),
+        // What the machine lacks (threads, a GPU adapter, device memory), not the input.
+        droplet::BuildError::Threads { .. } | droplet::BuildError::Backend { .. } => {
+            PyRuntimeError::new_err(e.to_string())
+        }
         _ => PyValueError::new_err(e.to_string()),
     }
 }

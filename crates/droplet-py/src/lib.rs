@@ -4,6 +4,7 @@
 //! - [`scene`] -- `Scene` (load / from_toml / from_dict, build) and dicts to TOML.
 //! - [`sim`] -- `Simulation`: stepping with the GIL released and Ctrl-C between chunks of
 //!   steps, arrays, controls, frames and files.
+//! - [`engine`] -- the backend behind a `Simulation` (CPU or GPU) and its state arrays.
 //! - [`stepping`] -- what `Simulation`'s methods share: stepping in chunks, argument checks.
 //! - [`report`] -- `StepReport`.
 //! - [`mesh`] -- `mesh()` and `Mesh` (surface reconstruction by droplet-mesh).
@@ -13,9 +14,11 @@
 //! - [`view`] -- `view()` and `Viewer`: the live viewer's server, page built in.
 //!
 //! The engine is used through its public API only: `Scene`, `Setup`, `CpuBackend` (the
-//! CPU backend, for its slot-order arrays) and the `Backend` trait for controls.
+//! CPU backend, for its slot-order arrays), `GpuBackend` and the `Backend` trait for
+//! controls.
 
 pub mod arrays;
+pub mod engine;
 pub mod errors;
 pub mod mesh;
 pub mod report;

@@ -1,6 +1,7 @@
 //! `Scene`: a parsed and validated scene file (the engine's `Scene`), and the conversion
 //! of Python dicts into scene TOML.
 
+use crate::engine::Engine;
 use crate::errors::{build_error, scene_error};
 use crate::sim::Simulation;
 use droplet::backend::{CpuBackend, Threads};
@@ -77,10 +78,22 @@ impl Scene {
         }
     }
 
-    /// Builds a simulation on the CPU backend with `threads` worker threads (None: one
-    /// per core). The results do not depend on the count.
-    #[pyo3(signature = (threads = None))]
-    fn build(&self, py: Python<'_>, threads: Option<usize>) -> PyResult<Simulation> {
+    /// Builds a simulation on `backend`: `"cpu"` (the default) with `threads` worker
+    /// threads (None: one per core; the results do not depend on the count), or `"gpu"`
+    /// (wgpu compute on the first Vulkan, Metal or DX12 adapter: the seed's solver, WCSPH
+    /// and DFSPH with plane walls and the colour field; a scene with anything else raises
+    /// ValueError naming it, a machine without an adapter RuntimeError). On the GPU the
+    /// state arrays are in id order and `set_positions` / `set_velocities` are not
+    /// available.
+    #[pyo3(signature = (threads = None, backend = "cpu"))]
+    fn build(&self, py: Python<'_>, threads: Option<usize>, backend: &str) -> PyResult<Simulation> {
+        if !crate::engine::BACKENDS.contains(&backend) {
+            return Err(PyValueError::new_err(format!(
+                "backend={backend:?} is not one of {:?}",
+                crate::engine::BACKENDS
+            )));
+        }
+        let gpu = backend == "gpu";
         let threads = match threads {
             None => Threads::PerCore,
             Some(0) => {
@@ -94,7 +107,15 @@ impl Scene {
         let backend = py
             .detach(|| {
                 let setup = scene.resolve().map_err(Error::Scene)?;
-                CpuBackend::new(setup, threads).map_err(Error::Build)
+                if gpu {
+                    droplet_gpu::GpuBackend::new(setup)
+                        .map(|b| Engine::Gpu(Box::new(b)))
+                        .map_err(Error::Build)
+                } else {
+                    CpuBackend::new(setup, threads)
+                        .map(|b| Engine::Cpu(Box::new(b)))
+                        .map_err(Error::Build)
+                }
             })
             .map_err(|e| match e {
                 Error::Scene(e) => scene_error(py, &e),

@@ -1,4 +1,4 @@
-//! `Simulation`: a running simulation on the CPU backend.
+//! `Simulation`: a running simulation on the CPU or the GPU backend (`engine.rs`).
 //!
 //! Stepping releases the GIL (`py.detach`) in chunks of at most [`CHUNK_SECONDS`] of wall
 //! time; between chunks the GIL is taken back to check for signals (Ctrl-C raises
@@ -11,10 +11,11 @@
 //! deadlock with the stepping thread, which needs the GIL between chunks).
 
 use crate::arrays;
+use crate::engine::Engine;
 use crate::errors::{blow_up, build_error};
 use crate::report::StepReport;
 use crate::stepping::{checked, name_of, slot_order, step_chunk};
-use droplet::backend::{Backend, Control, CpuBackend};
+use droplet::backend::{Backend, Control};
 use droplet::surface::SurfaceTensionMethod;
 use droplet::{GravityMode, Params};
 use glam::{Quat, Vec3A};
@@ -25,6 +26,15 @@ use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard, TryLockError};
 
 pub use crate::stepping::CHUNK_SECONDS;
+
+/// The error of a method the GPU backend does not offer (the `Backend` interface has no
+/// way to write its state).
+fn gpu_lacks(method: &str) -> PyErr {
+    pyo3::exceptions::PyNotImplementedError::new_err(format!(
+        "{method} is not available on the gpu backend (its state lives on the device); \
+         build the simulation with backend=\"cpu\" to set the state"
+    ))
+}
 
 /// The slot-order arrays handed out since the state last changed: each is copied out of
 /// the engine on first read and the same array is returned until the next change
@@ -40,7 +50,7 @@ struct StateCache {
 
 /// What the mutex guards.
 struct Inner {
-    backend: CpuBackend,
+    backend: Engine,
     cache: StateCache,
     /// The vector of the `fixed` gravity mode, kept while another mode is on.
     fixed_gravity: Vec3A,
@@ -94,7 +104,7 @@ pub struct Simulation {
 
 impl Simulation {
     /// A simulation of `backend`; `label` names it in progress bars.
-    pub fn new(backend: CpuBackend, label: String) -> Self {
+    pub fn new(backend: Engine, label: String) -> Self {
         let (fixed_gravity, camera_gravity) = match backend.gravity_mode() {
             GravityMode::Fixed(g) => (g, g.length()),
             GravityMode::FollowCamera { magnitude } => {
@@ -133,14 +143,14 @@ impl Simulation {
         &self,
         py: Python<'_>,
         get: fn(&mut StateCache) -> &mut Option<Py<PyAny>>,
-        make: for<'a> fn(Python<'a>, &droplet::Simulation) -> PyResult<Bound<'a, PyAny>>,
+        make: for<'a> fn(Python<'a>, &Engine) -> PyResult<Bound<'a, PyAny>>,
     ) -> PyResult<Py<PyAny>> {
         let mut inner = self.lock()?;
         let inner = &mut *inner;
         if let Some(array) = get(&mut inner.cache) {
             return Ok(array.clone_ref(py));
         }
-        let array = make(py, inner.backend.simulation())?.unbind();
+        let array = make(py, &inner.backend)?.unbind();
         *get(&mut inner.cache) = Some(array.clone_ref(py));
         Ok(array)
     }
@@ -166,7 +176,7 @@ impl Simulation {
         let mut inner = self.lock()?;
         let mut done = 0;
         while done < n {
-            let backend = &mut inner.backend;
+            let backend: &mut dyn Backend = &mut *inner.backend;
             let (taken, result) = py.detach(|| step_chunk(backend, n - done, f64::INFINITY));
             done += taken;
             inner.state_changed();
@@ -244,7 +254,7 @@ impl Simulation {
                     } else {
                         u64::MAX
                     };
-                    let backend = &mut inner.backend;
+                    let backend: &mut dyn Backend = &mut *inner.backend;
                     let (_, result) = py.detach(|| step_chunk(backend, max_steps, until));
                     inner.state_changed();
                     if let Err(b) = result {
@@ -296,7 +306,7 @@ impl Simulation {
         self.cached(
             py,
             |c| &mut c.positions,
-            |py, s| arrays::vectors(py, s.positions()),
+            |py, e| arrays::rows(py, e.positions()),
         )
     }
 
@@ -306,7 +316,7 @@ impl Simulation {
         self.cached(
             py,
             |c| &mut c.velocities,
-            |py, s| arrays::vectors(py, s.velocities()),
+            |py, e| arrays::rows(py, e.velocities()),
         )
     }
 
@@ -317,7 +327,7 @@ impl Simulation {
         self.cached(
             py,
             |c| &mut c.densities,
-            |py, s| arrays::column_copied(py, s.densities()),
+            |py, e| arrays::column(py, e.densities()),
         )
     }
 
@@ -327,7 +337,7 @@ impl Simulation {
         self.cached(
             py,
             |c| &mut c.pressures,
-            |py, s| arrays::column_copied(py, s.pressures()),
+            |py, e| arrays::column(py, e.pressures()),
         )
     }
 
@@ -335,11 +345,7 @@ impl Simulation {
     /// particle in row `k` of `positions`, `velocities`, `densities` and `pressures`.
     #[getter]
     fn ids(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
-        self.cached(
-            py,
-            |c| &mut c.ids,
-            |py, s| arrays::column_copied(py, s.ids()),
-        )
+        self.cached(py, |c| &mut c.ids, |py, e| arrays::column(py, e.ids()))
     }
 
     /// A snapshot in particle-id order (row `i` is particle `i`): a dict with
@@ -365,13 +371,16 @@ impl Simulation {
     #[pyo3(signature = (positions, *, by_id = false))]
     fn set_positions(&self, positions: &Bound<'_, PyAny>, by_id: bool) -> PyResult<()> {
         let mut inner = self.lock()?;
+        let n = inner.backend.len();
+        let Engine::Cpu(backend) = &mut inner.backend else {
+            return Err(gpu_lacks("set_positions"));
+        };
         let x = slot_order(
-            arrays::vectors_from(positions, "positions", Some(inner.backend.len()))?,
+            arrays::vectors_from(positions, "positions", Some(n))?,
             by_id,
-            inner.backend.simulation().ids(),
+            backend.simulation().ids(),
         );
         let py = positions.py();
-        let backend = &mut inner.backend;
         py.detach(|| backend.install(|sim| sim.set_positions(&x)))
             .map_err(|e| build_error(&e))?;
         inner.state_changed();
@@ -383,13 +392,16 @@ impl Simulation {
     #[pyo3(signature = (velocities, *, by_id = false))]
     fn set_velocities(&self, velocities: &Bound<'_, PyAny>, by_id: bool) -> PyResult<()> {
         let mut inner = self.lock()?;
+        let n = inner.backend.len();
+        let Engine::Cpu(backend) = &mut inner.backend else {
+            return Err(gpu_lacks("set_velocities"));
+        };
         let v = slot_order(
-            arrays::vectors_from(velocities, "velocities", Some(inner.backend.len()))?,
+            arrays::vectors_from(velocities, "velocities", Some(n))?,
             by_id,
-            inner.backend.simulation().ids(),
+            backend.simulation().ids(),
         );
-        inner
-            .backend
+        backend
             .simulation_mut()
             .set_velocities(&v)
             .map_err(|e| build_error(&e))?;

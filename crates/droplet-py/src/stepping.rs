@@ -1,7 +1,7 @@
 //! What `Simulation`'s methods share: stepping in chunks of wall time between which the
 //! GIL is taken back ([`step_chunk`]), and the checks and conversions of their arguments.
 
-use droplet::backend::{Backend, CpuBackend};
+use droplet::backend::Backend;
 use glam::Vec3A;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -22,7 +22,7 @@ pub(crate) enum Stop {
 /// Steps `backend` until `max_steps` are taken, its time reaches `until` (s), or a chunk's
 /// wall time is up; returns the steps taken and how it ended, or the blow-up.
 pub(crate) fn step_chunk(
-    backend: &mut CpuBackend,
+    backend: &mut dyn Backend,
     max_steps: u64,
     until: f64,
 ) -> (u64, Result<Stop, droplet::BlowUp>) {

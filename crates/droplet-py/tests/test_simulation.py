@@ -191,3 +191,48 @@ def test_a_blow_up_raises_blowup_with_its_report():
     assert 0 <= e.particle < len(sim)
     assert e.what and "CFL" in e.cause
     assert f"step {e.step}" in str(e)
+
+
+def gpu_or_skip(scene):
+    """The scene on the GPU backend, or a skip where this machine has no adapter (unless
+    DROPLET_REQUIRE_GPU_ADAPTER=1, as scripts/test.sh sets)."""
+    import os
+
+    try:
+        return scene.build(backend="gpu")
+    except RuntimeError as e:
+        if os.environ.get("DROPLET_REQUIRE_GPU_ADAPTER") == "1":
+            raise
+        pytest.skip(f"no GPU backend here: {e}")
+
+
+def test_the_gpu_backend_steps_the_same_physics_as_the_cpu(block):
+    cpu = block.build(threads=1)
+    gpu = gpu_or_skip(block)
+    assert len(gpu) == len(cpu) == 1000
+    for sim in (cpu, gpu):
+        sim.step(20)
+    # On the GPU the arrays are in id order.
+    assert np.array_equal(gpu.ids, np.arange(1000, dtype=np.uint32))
+    assert gpu.positions.shape == (1000, 3) and gpu.positions.dtype == np.float32
+    assert not gpu.positions.flags.writeable
+    # 20 steps of a falling block: the same positions by id to f32 round-off of the sums
+    # (0.1 mm, a two-hundredth of the spacing; lavapipe agrees to ~1e-6 m).
+    fc, fg = cpu.frame(), gpu.frame()
+    assert np.abs(fc["positions"] - fg["positions"]).max() < 1e-4
+    assert np.allclose(fc["densities"], fg["densities"], rtol=1e-3)
+    assert gpu.last_report.dt == cpu.last_report.dt
+
+
+def test_the_gpu_backend_runs_dfsph_and_refuses_what_it_lacks():
+    scene = droplet.Scene.from_toml(block_toml(extra='[solver]\npressure = "dfsph"\n'))
+    gpu = gpu_or_skip(scene)
+    report = gpu.step(3)
+    assert report.density_iterations is not None and report.density_iterations >= 2
+    with pytest.raises(NotImplementedError, match="set_positions.*gpu backend"):
+        gpu.set_positions(gpu.positions)
+    walls = droplet.Scene.from_toml(block_toml(extra='[boundary]\nwalls = "particles"\n'))
+    with pytest.raises(ValueError, match='walls "particles"'):
+        walls.build(backend="gpu")
+    with pytest.raises(ValueError, match='backend="tpu" is not one of'):
+        scene.build(backend="tpu")

@@ -5,7 +5,6 @@
 //! tolerances, plus time series for plots. `droplet validate` writes the report; the test
 //! suite runs quick versions.
 
-use crate::BlowUp;
 use crate::Real;
 use crate::analysis::asphericity;
 use crate::backend::{self, Backend, BackendKind, Threads};
@@ -13,6 +12,7 @@ use crate::boundary::WallModel;
 use crate::scene::Scene;
 use crate::setup::Setup;
 use crate::solver::PressureSolver;
+use crate::{BlowUp, BuildError};
 
 /// One measured quantity.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -123,13 +123,13 @@ pub fn run_case(
     solver: PressureSolver,
     resolution: Resolution,
     walls: WallModel,
-    threads: Threads,
+    backend: BuildBackend,
 ) -> Option<CaseReport> {
     let mut r = match case {
-        "hydrostatic" => hydrostatic(solver, resolution, walls, threads),
-        "dam_break" => dam_break(solver, resolution, walls, threads),
-        "blob" => blob(solver, resolution, walls, threads),
-        "oscillating_drop" => oscillating_drop(solver, resolution, walls, threads),
+        "hydrostatic" => hydrostatic(solver, resolution, walls, backend),
+        "dam_break" => dam_break(solver, resolution, walls, backend),
+        "blob" => blob(solver, resolution, walls, backend),
+        "oscillating_drop" => oscillating_drop(solver, resolution, walls, backend),
         _ => return None,
     };
     r.walls = walls_name(walls).into();
@@ -242,17 +242,36 @@ pub fn known_deviation(
     })
 }
 
-fn build(text: &str, threads: Threads) -> Box<dyn Backend> {
+/// How a case builds its backend from the case's setup: [`cpu`], or what a front end
+/// passes (`droplet validate --backend gpu` passes `droplet_gpu::build`, which this crate
+/// cannot call).
+pub type BuildBackend<'a> = &'a (dyn Fn(Setup) -> Result<Box<dyn Backend>, BuildError> + Sync);
+
+/// The CPU backend with `threads`, as a [`BuildBackend`].
+pub fn cpu(threads: Threads) -> impl Fn(Setup) -> Result<Box<dyn Backend>, BuildError> + Sync {
+    move |setup| backend::build(setup, BackendKind::Cpu, threads)
+}
+
+fn build(text: &str, backend: BuildBackend) -> Result<Box<dyn Backend>, BuildError> {
     let setup = Scene::from_toml_str(text, "(validation)")
         .expect("validation scenes are valid")
         .resolve()
         .expect("resolves");
-    build_setup(setup, threads)
+    backend(setup)
 }
 
-/// The CPU backend.
-fn build_setup(setup: Setup, threads: Threads) -> Box<dyn Backend> {
-    backend::build(setup, BackendKind::Cpu, threads).expect("builds")
+/// The report of a case whose backend refused its scene (a method it does not support).
+fn refused(case: &str, solver: PressureSolver, e: BuildError) -> CaseReport {
+    CaseReport {
+        case: case.into(),
+        solver: solver_name(solver).into(),
+        walls: String::new(),
+        particles: 0,
+        steps: 0,
+        metrics: Vec::new(),
+        series: Vec::new(),
+        failure: Some(format!("not run: {e}")),
+    }
 }
 
 /// Positions in id order (m).
@@ -296,7 +315,7 @@ pub fn hydrostatic(
     solver: PressureSolver,
     resolution: Resolution,
     walls: WallModel,
-    threads: Threads,
+    backend: BuildBackend,
 ) -> CaseReport {
     // The column's pressure breathes with its slowest modes (a single step's interior slope
     // spans 0.82-1.14 at the full resolution): the profile is averaged over the second half
@@ -315,7 +334,10 @@ pub fn hydrostatic(
         solver_toml(solver, walls),
         -0.2 + height
     );
-    let mut sim = build(&text, threads);
+    let mut sim = match build(&text, backend) {
+        Ok(sim) => sim,
+        Err(e) => return refused("hydrostatic", solver, e),
+    };
     let g = 9.81;
     let rho_0 = 1000.0;
     let bins = 10;
@@ -459,7 +481,7 @@ pub fn dam_break(
     solver: PressureSolver,
     resolution: Resolution,
     walls: WallModel,
-    threads: Threads,
+    backend: BuildBackend,
 ) -> CaseReport {
     let (spacing, a): (f64, f64) = match resolution {
         Resolution::Quick => (0.025, 0.25),
@@ -475,7 +497,10 @@ pub fn dam_break(
         wall + a,
         -0.5 + 2.0 * a
     );
-    let mut sim = build(&text, threads);
+    let mut sim = match build(&text, backend) {
+        Ok(sim) => sim,
+        Err(e) => return refused("dam_break", solver, e),
+    };
     let t_scale = (2.0 * g / a).sqrt();
     let t_end = 3.0 / t_scale;
     let mut simulated = vec![(0.0, 1.0)];
@@ -538,7 +563,7 @@ pub fn blob(
     solver: PressureSolver,
     resolution: Resolution,
     walls: WallModel,
-    threads: Threads,
+    backend: BuildBackend,
 ) -> CaseReport {
     let runs: &[(Real, Real, f64, Real, Real)] = match resolution {
         // (half size, spacing, duration, target reached, target from 3 s)
@@ -561,7 +586,10 @@ pub fn blob(
             0.3 / (2.0 * spacing),
             solver_toml(solver, walls).replace("sound_speed = 25.0", "sound_speed = 10.0")
         );
-        let mut sim = build(&text, threads);
+        let mut sim = match build(&text, backend) {
+            Ok(sim) => sim,
+            Err(e) => return refused("blob", solver, e),
+        };
         let c0 = sim.diagnostics().center_of_mass;
         let a0 = asphericity(&positions(sim.as_ref()), 512);
         let mut simulated = vec![(0.0, a0)];
@@ -643,7 +671,7 @@ pub fn oscillating_drop(
     solver: PressureSolver,
     resolution: Resolution,
     walls: WallModel,
-    threads: Threads,
+    backend: BuildBackend,
 ) -> CaseReport {
     let (spacing, periods) = match resolution {
         Resolution::Quick => (0.0125, 1.25),
@@ -667,16 +695,16 @@ pub fn oscillating_drop(
         *vi = glam::Vec3A::new(-xi.x, -xi.y, 2.0 * xi.z) * eps;
     }
     // The free drop without boundary particles, whatever the walls.
-    let mut sim = build_setup(
-        Setup::new(
-            scene.params(),
-            scene.container(),
-            scene.gravity_mode(),
-            x,
-            v,
-        ),
-        threads,
-    );
+    let mut sim = match backend(Setup::new(
+        scene.params(),
+        scene.container(),
+        scene.gravity_mode(),
+        x,
+        v,
+    )) {
+        Ok(sim) => sim,
+        Err(e) => return refused("oscillating_drop", solver, e),
+    };
     let mut simulated = Vec::new();
     let result = run_until(sim.as_mut(), periods * period_ref, |s| {
         if s.step_count() % 20 == 0 {

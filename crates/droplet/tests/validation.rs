@@ -4,7 +4,7 @@
 use droplet::Threads;
 use droplet::boundary::WallModel;
 use droplet::solver::PressureSolver;
-use droplet::validation::{Resolution, run_case};
+use droplet::validation::{Resolution, cpu, run_case};
 
 /// A metric of a quick case on particle walls (the default of `droplet validate`).
 fn metric(case: &str, solver: PressureSolver, name: &str) -> f64 {
@@ -13,7 +13,7 @@ fn metric(case: &str, solver: PressureSolver, name: &str) -> f64 {
         solver,
         Resolution::Quick,
         WallModel::Particles,
-        Threads::PerCore,
+        &cpu(Threads::PerCore),
     )
     .expect("known case");
     assert!(r.failure.is_none(), "{case} {}: {:?}", r.solver, r.failure);
@@ -35,7 +35,7 @@ fn dfsph_keeps_a_resting_column_at_its_density_tolerance_and_hydrostatic_pressur
         PressureSolver::Dfsph,
         Resolution::Quick,
         WallModel::Particles,
-        Threads::PerCore,
+        &cpu(Threads::PerCore),
     )
     .expect("known case");
     assert!(r.failure.is_none(), "{:?}", r.failure);
@@ -60,7 +60,7 @@ fn the_seed_solver_rounds_the_zero_gravity_cube() {
         PressureSolver::Muller2003,
         Resolution::Quick,
         WallModel::Particles,
-        Threads::PerCore,
+        &cpu(Threads::PerCore),
     )
     .unwrap();
     assert!(r.passed(), "{:?}", r.metrics);

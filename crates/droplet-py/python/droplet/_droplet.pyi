@@ -76,8 +76,10 @@ class Scene:
     @staticmethod
     def default() -> Scene:
         """The built-in default scene."""
-    def build(self, threads: Optional[int] = None) -> Simulation:
-        """A simulation on the CPU backend with `threads` workers (None: one per core)."""
+    def build(self, threads: Optional[int] = None, backend: str = "cpu") -> Simulation:
+        """A simulation on `backend`: "cpu" with `threads` workers (None: one per core),
+        or "gpu" (wgpu compute; arrays in id order, no set_positions / set_velocities;
+        unsupported methods raise ValueError, no adapter RuntimeError)."""
     @property
     def origin(self) -> str:
         """The file path, `<string>` (or the name given to `from_toml`), or `<dict>`."""
