@@ -486,6 +486,15 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
             break;
         }
         k += 1;
+        // A frame due after this step: the GPU backend copies it back with the step
+        // (a guess for the adaptive step; a wrong one only costs a read-back later).
+        let frame_next = match frame_interval {
+            Some(_) => sim.time() + f64::from(sim.params().time_step) >= next_frame_time - 1e-9,
+            None => k.is_multiple_of(every),
+        };
+        if frame_next {
+            sim.prefetch_frame();
+        }
         let t0 = Instant::now();
         let report = sim.step();
         stepping += t0.elapsed().as_secs_f64();

@@ -500,8 +500,8 @@ impl GpuBackend {
         d.encode_apply(&mut encoder, Solve::Divergence, dispatch);
         d.encode_nonpressure(&mut encoder, dispatch);
         self.encode_reduce(&mut encoder, None);
-        self.queue.submit([encoder.finish()]);
-        let (bound, _) = self.read_figures();
+        let submission = self.queue.submit([encoder.finish()]);
+        let (bound, _) = self.read_figures(Some(submission));
         let t2 = Instant::now();
 
         if let Some(dt) = self
@@ -533,10 +533,11 @@ impl GpuBackend {
         d.encode_apply(&mut encoder, Solve::Density, dispatch);
         d.encode_integrate(&mut encoder, self.n, dispatch);
         self.encode_reduce(&mut encoder, None);
-        self.queue.submit([encoder.finish()]);
+        let submission = self.queue.submit([encoder.finish()]);
         self.ids_current = 1 - self.ids_current;
         self.invalidate();
-        let (total, ticks) = self.read_figures();
+        self.stage_frame(self.step + 1);
+        let (total, ticks) = self.read_figures(Some(submission));
         self.dfsph = Some(d);
 
         let wall = |a: Instant, b: Instant| (b - a).as_secs_f64();

@@ -307,6 +307,27 @@ impl Timestamps {
     }
 }
 
+/// A frame's read-back started with a step ([`Backend::prefetch_frame`]): one buffer for
+/// the whole state (positions, velocities, ids, density and pressure: 44 B a particle,
+/// made on first use), copied in a submission of its own after the step's, so that the step
+/// waits only for its own figures and the copy runs on while the host goes on.
+///
+/// One buffer is enough: `frame()` and `step()` never overlap (`step` takes `&mut self`),
+/// so a staged frame is either consumed before the next step or stale after it and
+/// unmapped; the next copy never meets a buffer a reader still holds.
+#[derive(Debug, Default)]
+struct Prefetch {
+    /// Set by `prefetch_frame`: stage the state after the next step.
+    wanted: bool,
+    buffer: Option<wgpu::Buffer>,
+    /// A copy in flight or mapped: the step whose state it holds, its submission, and the
+    /// map's outcome once known.
+    pending: Option<(u64, wgpu::SubmissionIndex, MapOutcome)>,
+}
+
+/// Set by a buffer's map callback: whether the map succeeded (`None` until it ran).
+type MapOutcome = Arc<Mutex<Option<bool>>>;
+
 /// The state read back from the GPU, in slot order.
 #[derive(Debug)]
 struct State {
@@ -346,6 +367,8 @@ pub struct GpuBackend {
     cache: Mutex<Option<Arc<State>>>,
     /// DFSPH's buffers and passes, when the scene's solver is DFSPH.
     dfsph: Option<dfsph_gpu::Dfsph>,
+    prefetch: Mutex<Prefetch>,
+    frames_read_ahead: std::sync::atomic::AtomicU64,
 }
 
 fn backend_error(message: impl Into<String>) -> BuildError {
@@ -562,6 +585,8 @@ impl GpuBackend {
             timings: StageTimings::default(),
             cache: Mutex::new(None),
             dfsph,
+            prefetch: Mutex::new(Prefetch::default()),
+            frames_read_ahead: Default::default(),
         };
         // Sorted, with densities and pressures of the initial state, as the CPU builds it
         // (frame 0 carries real values).
@@ -1019,12 +1044,26 @@ impl GpuBackend {
 
     /// Maps `buffer` (MAP_READ), copies out `len` bytes and unmaps it.
     fn map_read(&self, buffer: &wgpu::Buffer, len: u64) -> Vec<u8> {
+        self.map_read_after(buffer, len, None)
+    }
+
+    /// [`GpuBackend::map_read`] waiting only for `submission` (and those before it) where
+    /// given, else for every submission so far.
+    fn map_read_after(
+        &self,
+        buffer: &wgpu::Buffer,
+        len: u64,
+        submission: Option<wgpu::SubmissionIndex>,
+    ) -> Vec<u8> {
         let slice = buffer.slice(0..len.max(4));
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        let _ = self.device.poll(wgpu::PollType::wait_indefinitely());
+        let _ = self.device.poll(wgpu::PollType::Wait {
+            submission_index: submission,
+            timeout: None,
+        });
         let ok = matches!(rx.recv(), Ok(Ok(())));
         let out = if ok {
             slice
@@ -1057,6 +1096,11 @@ impl GpuBackend {
         if let Some(s) = cache.as_ref() {
             return s.clone();
         }
+        if let Some(state) = self.take_staged() {
+            let state = Arc::new(state);
+            *cache = Some(state.clone());
+            return state;
+        }
         let n = u64::from(self.n);
         let b = &self.buffers;
         let fetch = |buffer: &wgpu::Buffer, bytes: u64| self.read_buffer(buffer, bytes * n);
@@ -1074,6 +1118,119 @@ impl GpuBackend {
         state
     }
 
+    /// If a frame was asked for ahead, copies the state after the step just submitted
+    /// (the step `step`) into the prefetch buffer in a submission of its own and maps it
+    /// without waiting (see [`Prefetch`]).
+    fn stage_frame(&self, step: u64) {
+        let mut p = self.prefetch.lock().unwrap_or_else(|e| e.into_inner());
+        if !std::mem::take(&mut p.wanted) || self.n == 0 {
+            return;
+        }
+        Self::discard_staged(&mut p);
+        let n = u64::from(self.n);
+        let buffer = p
+            .buffer
+            .get_or_insert_with(|| {
+                self.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("frame prefetch"),
+                    size: 44 * n,
+                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                })
+            })
+            .clone();
+        let b = &self.buffers;
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        encoder.copy_buffer_to_buffer(&b.x[0], 0, &buffer, 0, 16 * n);
+        encoder.copy_buffer_to_buffer(&b.v[0], 0, &buffer, 16 * n, 16 * n);
+        encoder.copy_buffer_to_buffer(&b.ids[self.ids_current], 0, &buffer, 32 * n, 4 * n);
+        encoder.copy_buffer_to_buffer(&b.rho_p, 0, &buffer, 36 * n, 8 * n);
+        let submission = self.queue.submit([encoder.finish()]);
+        let outcome = Arc::new(Mutex::new(None));
+        let o = outcome.clone();
+        buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+            if let Ok(mut o) = o.lock() {
+                *o = Some(r.is_ok());
+            }
+        });
+        p.pending = Some((step, submission, outcome));
+    }
+
+    /// Unmaps a staged frame nobody read (a pending map is aborted; a failed one left
+    /// nothing mapped).
+    fn discard_staged(p: &mut Prefetch) {
+        if let Some((_, _, outcome)) = p.pending.take()
+            && outcome.lock().map_or(true, |o| *o != Some(false))
+            && let Some(b) = &p.buffer
+        {
+            b.unmap();
+        }
+    }
+
+    /// The staged state of the current step, if one was prefetched (waits for its copy
+    /// only if it is still running).
+    fn take_staged(&self) -> Option<State> {
+        let mut p = self.prefetch.lock().unwrap_or_else(|e| e.into_inner());
+        let (step, submission, outcome) = p.pending.clone()?;
+        if step != self.step {
+            Self::discard_staged(&mut p);
+            return None;
+        }
+        let _ = self.device.poll(wgpu::PollType::Wait {
+            submission_index: Some(submission),
+            timeout: None,
+        });
+        let mapped = outcome.lock().is_ok_and(|o| *o == Some(true));
+        let buffer = p.buffer.clone()?;
+        let state = if mapped {
+            let n = self.n as usize;
+            buffer.slice(..).get_mapped_range().ok().map(|view| State {
+                x: bytemuck::pod_collect_to_vec(&view[..16 * n]),
+                v: bytemuck::pod_collect_to_vec(&view[16 * n..32 * n]),
+                ids: bytemuck::pod_collect_to_vec(&view[32 * n..36 * n]),
+                rho_p: bytemuck::pod_collect_to_vec(&view[36 * n..44 * n]),
+            })
+        } else {
+            None
+        };
+        Self::discard_staged(&mut p);
+        if state.is_some() {
+            self.frames_read_ahead
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+        state
+    }
+
+    /// Frames served from a read-back started with their step ([`Backend::prefetch_frame`]).
+    pub fn frames_read_ahead(&self) -> u64 {
+        self.frames_read_ahead
+            .load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// The current state read back now, by the path without prefetch and without the
+    /// cache (the tests' reference for prefetched frames).
+    #[doc(hidden)]
+    pub fn frame_read_now(&self) -> Frame {
+        if let Ok(mut c) = self.cache.lock() {
+            *c = None;
+        }
+        let prefetched = std::mem::take(
+            &mut self
+                .prefetch
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .pending,
+        );
+        let frame = self.frame();
+        if let Some(p) = prefetched {
+            self.prefetch
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .pending = Some(p);
+        }
+        frame
+    }
+
     /// The adapter: name, API and type.
     pub fn adapter(&self) -> &str {
         &self.adapter
@@ -1088,7 +1245,11 @@ impl GpuBackend {
     /// GPU memory the backend allocated (bytes): particle buffers, grid and scan levels,
     /// staging.
     pub fn gpu_memory_bytes(&self) -> u64 {
-        self.buffers.bytes + self.grid.bytes + self.dfsph.as_ref().map_or(0, |d| d.bytes)
+        let prefetch = self
+            .prefetch
+            .lock()
+            .map_or(0, |p| p.buffer.as_ref().map_or(0, |b| b.size()));
+        self.buffers.bytes + self.grid.bytes + self.dfsph.as_ref().map_or(0, |d| d.bytes) + prefetch
     }
 
     /// The adaptive time step (if enabled), as the CPU's `adapt_time_step`: the CFL bound
@@ -1130,12 +1291,13 @@ impl GpuBackend {
             self.encode_reduce(&mut encoder, self.timestamp_writes(3));
             self.encode_timestamps(&mut encoder, QUERIES);
         }
-        self.queue.submit([encoder.finish()]);
+        let submission = self.queue.submit([encoder.finish()]);
         if self.n > 0 {
             self.ids_current = 1 - self.ids_current;
         }
         self.invalidate();
-        let (total, ticks) = self.read_figures();
+        self.stage_frame(self.step + 1);
+        let (total, ticks) = self.read_figures(Some(submission));
         match (&self.timestamps, ticks) {
             (Some(t), Some(ticks)) => {
                 let seconds = |k: usize| t.seconds(&ticks, k);
@@ -1190,10 +1352,17 @@ impl GpuBackend {
     }
 
     /// The reduced figures and the timestamps' ticks from the staging buffer (waits for
-    /// the GPU).
-    fn read_figures(&self) -> (Partial, Option<Vec<u64>>) {
+    /// `submission`, the one that copied them, where given; else for the GPU).
+    fn read_figures(
+        &self,
+        submission: Option<wgpu::SubmissionIndex>,
+    ) -> (Partial, Option<Vec<u64>>) {
         let bytes = if self.n > 0 {
-            self.map_read(&self.buffers.stats_staging, 256 + 8 * u64::from(QUERIES))
+            self.map_read_after(
+                &self.buffers.stats_staging,
+                256 + 8 * u64::from(QUERIES),
+                submission,
+            )
         } else {
             Vec::new()
         };
@@ -1303,6 +1472,12 @@ impl Backend for GpuBackend {
             self.step_dfsph()
         } else {
             self.step_state_equation()
+        }
+    }
+
+    fn prefetch_frame(&mut self) {
+        if let Ok(mut p) = self.prefetch.lock() {
+            p.wanted = true;
         }
     }
 

@@ -616,3 +616,44 @@ fn dfsph_in_a_turning_box_matches_the_cpu() {
         "surface particles {sg} (GPU) vs {sc} (CPU)"
     );
 }
+
+/// Frames read back with their step (`prefetch_frame`) are exactly the frames read after
+/// it, for the seed's step and DFSPH; a prefetched frame nobody read is dropped at the
+/// next step, never served for a later one.
+#[test]
+fn prefetched_frames_are_the_frames_read_after_the_step() {
+    for text in [
+        COLUMN.to_string(),
+        format!("{LAYER}[solver]\npressure = \"dfsph\"\n"),
+    ] {
+        let Some(mut g) = gpu(setup(&text)) else {
+            return;
+        };
+        let mut frames = 0;
+        for k in 1..=30 {
+            let due = k % 5 == 0;
+            if due {
+                g.prefetch_frame();
+            }
+            g.step().unwrap();
+            if due {
+                let (ahead, now) = (g.frame(), g.frame_read_now());
+                assert_eq!((ahead.step, ahead.time), (now.step, now.time));
+                assert_eq!(ahead.step, g.step_count());
+                assert_eq!(ahead.positions, now.positions, "step {k}");
+                assert_eq!(ahead.velocities, now.velocities, "step {k}");
+                assert_eq!(ahead.densities, now.densities, "step {k}");
+                assert_eq!(ahead.pressures, now.pressures, "step {k}");
+                frames += 1;
+            }
+        }
+        assert_eq!(g.frames_read_ahead(), frames);
+        g.prefetch_frame();
+        g.step().unwrap();
+        g.step().unwrap();
+        let late = g.frame();
+        assert_eq!(late.step, g.step_count());
+        assert_eq!(g.frames_read_ahead(), frames, "a stale prefetch was served");
+        assert_eq!(late.positions, g.frame_read_now().positions);
+    }
+}

@@ -196,6 +196,12 @@ pub trait Backend: Send + std::fmt::Debug {
     fn step(&mut self) -> Result<StepReport, BlowUp>;
     /// The particles in id order.
     fn frame(&self) -> Frame;
+    /// A hint that [`Backend::frame`] (or `surface_flags`, `diagnostics`) will be called
+    /// after the next step: a backend whose state lives on a device starts copying that
+    /// state back with the step, so that the step does not wait for the copy and the frame
+    /// is ready (or nearly) when asked for. Frames are the same with or without it. The
+    /// CPU backend has nothing to do.
+    fn prefetch_frame(&mut self) {}
     /// Applies a control (between steps).
     fn apply(&mut self, control: Control) -> Result<(), BuildError>;
     /// The current parameters (the adaptive step changes `time_step`).

@@ -425,6 +425,11 @@ pub(crate) fn run(mut runner: Runner, commands: Receiver<Command>, outputs: Outp
         if !runner.paused {
             match runner.pace.due(Instant::now(), runner.backend.time()) {
                 Ok(()) => {
+                    // A frame goes out after this step: the GPU backend reads it back
+                    // with the step.
+                    if last_frame.is_none_or(|t| Instant::now() - t >= FRAME_INTERVAL) {
+                        runner.backend.prefetch_frame();
+                    }
                     runner.step(&outputs);
                     frame_dirty = true;
                     state_dirty = true;
