@@ -47,7 +47,8 @@ pub struct RunArgs {
     pub threads: usize,
     /// Backend: `cpu` (the default: every method, multi-threaded) or `gpu` (wgpu compute
     /// on the first Vulkan, Metal or DX12 adapter: the seed's solver, WCSPH and DFSPH,
-    /// colour-field surface tension, plane walls; anything else is refused by name). docs/gpu.md.
+    /// colour-field and Akinci surface tension, plane walls; anything else is refused by
+    /// name). docs/gpu.md.
     #[arg(long, value_enum, default_value_t = BackendKind::Cpu)]
     pub backend: BackendKind,
     /// Write no frames, only summary.json (for timing runs).

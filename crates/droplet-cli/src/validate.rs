@@ -34,9 +34,8 @@ pub struct ValidateArgs {
     /// Worker threads (0 = one per core; the CPU backend's).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// Backend: `cpu` (the default) or `gpu` (wgpu compute; a case whose methods it lacks,
-    /// such as the Akinci surface tension of the blob and the drop, is reported as not run,
-    /// with the refusal). docs/gpu.md.
+    /// Backend: `cpu` (the default) or `gpu` (wgpu compute, plane walls; a case whose
+    /// methods it lacks is reported as not run, with the refusal). docs/gpu.md.
     #[arg(long, value_enum, default_value_t = droplet::BackendKind::Cpu)]
     pub backend: droplet::BackendKind,
 }

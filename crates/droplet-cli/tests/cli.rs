@@ -389,9 +389,9 @@ fn bench_on_the_gpu_backend_reports_device_stage_times_and_memory() {
     // The same neighbourhood as the CPU's bench (20-60 with the self term).
     let neighbours = case["average_neighbours"].as_f64().unwrap();
     assert!((20.0..60.0).contains(&neighbours), "{neighbours}");
-    // 104 B of particle buffers plus the grid's share (~8 B a cell).
+    // 120 B of particle buffers plus the grid's share (~8 B a cell).
     let memory = case["gpu_memory_bytes_per_particle"].as_f64().unwrap();
-    assert!((104.0..1000.0).contains(&memory), "{memory}");
+    assert!((120.0..1000.0).contains(&memory), "{memory}");
     let stages = case["stage_times"].as_str().unwrap();
     if stages == "gpu timestamps" {
         let s = &case["ns_per_particle"];

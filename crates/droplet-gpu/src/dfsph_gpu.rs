@@ -99,10 +99,10 @@ pub(crate) struct Dfsph {
 }
 
 /// The layout entries of shaders/dfsph.wgsl: uniforms at 0 and 14, read-only storage at
-/// the bindings in `read_only`, read-write storage elsewhere up to 21.
+/// the bindings in `read_only`, read-write storage elsewhere up to 22.
 fn layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
-    let read_only = [1, 3, 4, 18, 19, 20, 21];
-    let entries: Vec<_> = (0..=21u32)
+    let read_only = [1, 3, 4, 18, 19, 20, 21, 22];
+    let entries: Vec<_> = (0..=22u32)
         .map(|binding| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: wgpu::ShaderStages::COMPUTE,
@@ -251,6 +251,7 @@ impl Dfsph {
                     (19, &b.cell_of),
                     (20, &b.rank),
                     (21, &self.wall_table),
+                    (22, &b.normals),
                 ],
             )
         };

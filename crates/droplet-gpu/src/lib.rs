@@ -41,6 +41,7 @@ use droplet::report::{BlowUp, Frame, StageTimings, StepReport};
 use droplet::solver::SolveReport;
 use droplet::solver::{PressureSolver, dfsph};
 use droplet::surface::SurfaceTensionMethod;
+use droplet::surface::akinci2013::{CohesionSpline, akinci_gamma};
 use droplet::{BuildError, CubeBox, Real, Setup};
 use glam::{Mat3A, Vec3A, Vec4};
 use std::sync::{Arc, Mutex};
@@ -80,7 +81,10 @@ pub fn capabilities() -> Capabilities {
             PressureSolver::Wcsph,
             PressureSolver::Dfsph,
         ],
-        vec![SurfaceTensionMethod::ColorField],
+        vec![
+            SurfaceTensionMethod::ColorField,
+            SurfaceTensionMethod::Akinci2013,
+        ],
         vec![WallModel::Planes],
         false,
     )
@@ -169,6 +173,7 @@ struct Uniforms {
     cubic: [f32; 4],
     dfsph: [f32; 4],
     viscous: [f32; 4],
+    akinci: [f32; 4],
     wall_to_box: [[f32; 4]; 3],
     wall_to_world: [[f32; 4]; 3],
 }
@@ -258,6 +263,7 @@ struct Grid {
     scatter: [wgpu::BindGroup; 2],
     density: wgpu::BindGroup,
     forces: wgpu::BindGroup,
+    normals: wgpu::BindGroup,
     bytes: u64,
 }
 
@@ -269,6 +275,7 @@ struct Pipelines {
     scatter: wgpu::ComputePipeline,
     density: wgpu::ComputePipeline,
     forces: wgpu::ComputePipeline,
+    normals: wgpu::ComputePipeline,
     reduce: wgpu::ComputePipeline,
 }
 
@@ -279,6 +286,8 @@ struct ParticleBuffers {
     v: [wgpu::Buffer; 2],
     ids: [wgpu::Buffer; 2],
     rho_p: wgpu::Buffer,
+    /// Akinci et al. 2013's normals and surface flags (normals.wgsl).
+    normals: wgpu::Buffer,
     cell_of: wgpu::Buffer,
     rank: wgpu::Buffer,
     partials: wgpu::Buffer,
@@ -622,6 +631,11 @@ impl GpuBackend {
                 include_str!("shaders/forces.wgsl"),
             ],
         );
+        let normals = shader(
+            device,
+            "normals",
+            &[common, neighbours, include_str!("shaders/normals.wgsl")],
+        );
         let reduce = shader(
             device,
             "reduce",
@@ -634,6 +648,7 @@ impl GpuBackend {
             scatter: pipeline(device, &scatter, "scatter"),
             density: pipeline(device, &density, "compute_densities"),
             forces: pipeline(device, &forces, "forces_and_integrate"),
+            normals: pipeline(device, &normals, "surface_normals"),
             reduce: pipeline(device, &reduce, "reduce_partials"),
         }
     }
@@ -686,6 +701,7 @@ impl GpuBackend {
                 storage(device, "ids 1", 4 * n64, copy),
             ],
             rho_p: storage(device, "density and pressure", 8 * n64, copy),
+            normals: storage(device, "surface normals", 16 * n64, U::empty()),
             cell_of: storage(device, "cell of", 4 * n64, U::empty()),
             rank: storage(device, "rank", 4 * n64, U::empty()),
             partials: storage(device, "partials", psize * partial_count, U::empty()),
@@ -713,7 +729,7 @@ impl GpuBackend {
                 usage: U::MAP_READ | U::COPY_DST,
                 mapped_at_creation: false,
             }),
-            bytes: n64 * (16 * 4 + 4 * 2 + 8 + 4 * 2 + 16) + psize * partial_count,
+            bytes: n64 * (16 * 4 + 4 * 2 + 8 + 16 + 4 * 2 + 16) + psize * partial_count,
         }
     }
 
@@ -848,6 +864,19 @@ impl GpuBackend {
                 (6, &b.x[0]),
                 (7, &b.v[0]),
                 (8, &b.partials),
+                (9, &b.normals),
+            ],
+        );
+        let normals = bind_group(
+            device,
+            &p.normals,
+            &[
+                (0, &b.uniforms),
+                (1, &b.x[1]),
+                (2, &counts),
+                (3, starts),
+                (4, &b.rho_p),
+                (5, &b.normals),
             ],
         );
         Grid {
@@ -858,6 +887,7 @@ impl GpuBackend {
             scatter,
             density,
             forces,
+            normals,
             bytes,
         }
     }
@@ -906,7 +936,12 @@ impl GpuBackend {
                 ViscosityKernel::Ihmsen2014 => 2,
             },
             clamp_negative: p.clamp_negative_pressure as u32,
-            surface: (p.surface_tension > 0.0) as u32,
+            surface: match p.surface_tension_method {
+                _ if p.surface_tension <= 0.0 => 0,
+                SurfaceTensionMethod::Akinci2013 => 2,
+                // check_supported lets only these two through with sigma > 0.
+                _ => 1,
+            },
             pad: [0; 2],
             origin: [s.origin.x, s.origin.y, s.origin.z, 1.0 / s.cell_size],
             kernel: [h, h * h, poly6.normalisation(), poly6.gradient_norm()],
@@ -947,6 +982,16 @@ impl GpuBackend {
                 dfsph::MIN_DIVERGENCE_NEIGHBOURS as f32,
             ],
             viscous: [droplet::viscosity::FACTOR, 0.0, 0.0, 0.0],
+            akinci: {
+                let (norm, offset) = CohesionSpline::new(h, p.particle_mass).constants();
+                let gamma = akinci_gamma(p.surface_tension, p.particle_mass, p.rest_density, h);
+                [
+                    gamma,
+                    norm,
+                    offset,
+                    p.surface_threshold * p.surface_threshold,
+                ]
+            },
             wall_to_box,
             wall_to_world,
         }
@@ -1004,15 +1049,28 @@ impl GpuBackend {
     fn encode_density(&self, encoder: &mut wgpu::CommandEncoder, dfsph: Option<&dfsph_gpu::Dfsph>) {
         let max_dim = self.limits.max_compute_workgroups_per_dimension;
         if let Some(d) = dfsph {
-            return d.encode_density(encoder, groups(self.n, max_dim), self.timestamp_writes(1));
+            d.encode_density(encoder, groups(self.n, max_dim), self.timestamp_writes(1));
+        } else {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("density"),
+                timestamp_writes: self.timestamp_writes(1),
+            });
+            pass.set_pipeline(&self.pipelines.density);
+            pass.set_bind_group(0, &self.grid.density, &[]);
+            Self::dispatch(&mut pass, groups(self.n, max_dim));
         }
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("density"),
-            timestamp_writes: self.timestamp_writes(1),
-        });
-        pass.set_pipeline(&self.pipelines.density);
-        pass.set_bind_group(0, &self.grid.density, &[]);
-        Self::dispatch(&mut pass, groups(self.n, max_dim));
+        let p = &self.params;
+        if p.surface_tension > 0.0 && p.surface_tension_method == SurfaceTensionMethod::Akinci2013 {
+            // Akinci's normals, from the densities just summed (the force passes read the
+            // neighbours').
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("surface normals"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.pipelines.normals);
+            pass.set_bind_group(0, &self.grid.normals, &[]);
+            Self::dispatch(&mut pass, groups(self.n, max_dim));
+        }
     }
 
     /// The initial sort and density pass of a new backend; the sorted copy becomes the

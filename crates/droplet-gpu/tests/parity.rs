@@ -343,9 +343,10 @@ fn unsupported_methods_are_refused_by_name() {
     );
     let e = refused(&format!("{COLUMN}[boundary]\nwalls = \"particles\"\n"));
     assert!(e.contains("walls \"particles\""), "{e}");
-    let e = refused(&BLOB.replace("\"color_field\"", "\"akinci2013\""));
+    let e = refused(&BLOB.replace("\"color_field\"", "\"zorilla2020\""));
     assert!(
-        e.contains("\"akinci2013\" with surface_tension > 0") && e.contains("\"color_field\""),
+        e.contains("\"zorilla2020\" with surface_tension > 0")
+            && e.contains("\"color_field\", \"akinci2013\""),
         "{e}"
     );
 }
@@ -655,5 +656,62 @@ fn prefetched_frames_are_the_frames_read_after_the_step() {
         assert_eq!(late.step, g.step_count());
         assert_eq!(g.frames_read_ahead(), frames, "a stale prefetch was served");
         assert_eq!(late.positions, g.frame_read_now().positions);
+    }
+}
+
+/// Akinci et al. 2013's surface tension (the default method) on the zero-gravity cube, with
+/// the seed's solver and with DFSPH: it rounds off as on the CPU, and its pairwise forces
+/// keep the blob's momentum at zero (the colour field's do not).
+#[test]
+fn akinci_surface_tension_matches_the_cpu() {
+    for solver in ["muller2003", "dfsph"] {
+        let text = format!(
+            "{}[solver]\npressure = \"{solver}\"\n",
+            BLOB.replace("\"color_field\"", "\"akinci2013\"")
+        );
+        let s = setup(&text);
+        let start: Vec<Vec3A> = s.positions.clone();
+        let mut c = cpu(s.clone());
+        let Some(mut g) = gpu(s) else { return };
+        let a0 = droplet::analysis::asphericity(&start, 200);
+        for _ in 0..200 {
+            c.step().unwrap();
+            g.step().unwrap();
+        }
+        let points =
+            |b: &dyn Backend| -> Vec<Vec3A> { b.frame().positions.into_iter().map(v3).collect() };
+        let (ac, ag) = (
+            droplet::analysis::asphericity(&points(c.as_ref()), 200),
+            droplet::analysis::asphericity(&points(&g), 200),
+        );
+        let (dc, dg) = (c.diagnostics(), g.diagnostics());
+        let m = c.params().particle_mass as f64 * c.len() as f64;
+        let speed = |d: &droplet::backend::Diagnostics| {
+            (d.momentum.iter().map(|p| p * p).sum::<f64>()).sqrt() / m
+        };
+        eprintln!(
+            "{solver}: asphericity {a0:.4} -> CPU {ac:.4}, GPU {ag:.4}; centre-of-mass speed CPU {:.2e}, GPU {:.2e} m/s; com {:?} / {:?}",
+            speed(&dc),
+            speed(&dg),
+            dg.center_of_mass,
+            dc.center_of_mass
+        );
+        // The cube's corners pull in on both (DFSPH's incompressible blob more slowly: it
+        // relaxes at its viscous time, docs/surface-tension.md), by the same amount within
+        // 5 % (lavapipe: equal to 4 digits).
+        assert!(
+            ac < a0 - 0.005 && ag < a0 - 0.005,
+            "{solver}: start {a0}, CPU {ac}, GPU {ag}"
+        );
+        assert!((ac - ag).abs() < 0.05 * ac, "{solver}: CPU {ac}, GPU {ag}");
+        // Pairwise and antisymmetric: the blob's centre of mass does not start to move
+        // (lavapipe: 3e-9 m/s, the CPU's size; the surface accelerations are ~1 m/s^2, so
+        // a one-per-mille imbalance over these 0.1 s would show as 1e-4 m/s).
+        assert!(
+            speed(&dg) < 1e-6,
+            "{solver}: the blob moves at {} m/s",
+            speed(&dg)
+        );
+        assert!(g.surface_flags().contains(&1), "{solver}: no surface found");
     }
 }

@@ -81,7 +81,8 @@ impl Scene {
     /// Builds a simulation on `backend`: `"cpu"` (the default) with `threads` worker
     /// threads (None: one per core; the results do not depend on the count), or `"gpu"`
     /// (wgpu compute on the first Vulkan, Metal or DX12 adapter: the seed's solver, WCSPH
-    /// and DFSPH with plane walls and the colour field; a scene with anything else raises
+    /// and DFSPH with plane walls, the colour field and Akinci's surface tension; a scene
+    /// with anything else raises
     /// ValueError naming it, a machine without an adapter RuntimeError). On the GPU the
     /// state arrays are in id order and `set_positions` / `set_velocities` are not
     /// available.

@@ -15,7 +15,7 @@ struct Sim {
     // 0: Müller 2003's viscosity Laplacian, 1: the poly6 Laplacian, 2: Ihmsen et al. 2014.
     viscosity_kernel: u32,
     clamp_negative: u32,
-    // 1: the colour-field surface tension (sigma > 0).
+    // 1: the colour-field surface tension, 2: Akinci et al. 2013's (sigma > 0); 0: none.
     surface: u32,
     pad0: u32,
     pad1: u32,
@@ -50,6 +50,9 @@ struct Sim {
     dfsph: vec4<f32>,
     // x: Ihmsen's viscosity factor 2 (d + 2).
     viscous: vec4<f32>,
+    // Akinci et al. 2013: gamma, m 32 / (pi h^9), h^6 / 64 (their cohesion spline), the
+    // squared threshold of the surface flag.
+    akinci: vec4<f32>,
     // The box's rotations at the pose before this step's turn (DFSPH's walls act in the
     // solves at that pose; to_box/to_world above are the pose after it, for the clamp).
     wall_to_box0: vec4<f32>,

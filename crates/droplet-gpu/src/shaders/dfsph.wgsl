@@ -59,6 +59,8 @@ struct Control {
 // (Phi(d), A(d)) of the cubic spline at d = k h / (len - 1): the CPU's half-space and
 // plane integrals, tabulated by the host (interpolated linearly here).
 @group(0) @binding(21) var<storage, read> wall_table: array<vec2<f32>>;
+// Akinci et al. 2013's normals (normals.wgsl), read when sim.surface == 2.
+@group(0) @binding(22) var<storage, read> normals: array<vec4<f32>>;
 
 var<workgroup> residual_sums: array<f32, 256>;
 
@@ -388,6 +390,11 @@ fn nonpressure(@builtin(workgroup_id) wid: vec3<u32>,
         var f_v = vec3<f32>(0.0);
         var normal = vec3<f32>(0.0);
         var lap_color = 0.0;
+        var akinci = vec3<f32>(0.0);
+        var n_i = vec3<f32>(0.0);
+        if (sim.surface == 2u) {
+            n_i = normals[i].xyz;
+        }
         let c = cell_coord(x_i);
         for (var dz = -1; dz <= 1; dz++) {
             for (var dy = -1; dy <= 1; dy++) {
@@ -398,25 +405,31 @@ fn nonpressure(@builtin(workgroup_id) wid: vec3<u32>,
                     if (r2 >= h2) {
                         continue;
                     }
-                    let vol = m / rho_p[j].x;
-                    f_v += viscous_term(vol, sqrt(r2), r2, x_ij, v[j].xyz - v_i);
-                    if (sim.surface != 0u) {
+                    let rho_j = rho_p[j].x;
+                    let vol = m / rho_j;
+                    let r = sqrt(r2);
+                    f_v += viscous_term(vol, r, r2, x_ij, v[j].xyz - v_i);
+                    if (sim.surface == 1u) {
                         let q2 = h2 - r2;
                         let gq = vol * q2;
                         normal += (gq * q2) * x_ij;
                         lap_color += gq * (3.0 * h2 - 7.0 * r2);
+                    } else if (sim.surface == 2u) {
+                        akinci += akinci_term(x_ij, r, rho_i, rho_j, n_i, normals[j].xyz);
                     }
                 }
             }
         }
         var force = sim.material.w * (viscosity_factor() * f_v);
         var flag = 0.0;
-        if (sim.surface != 0u) {
+        if (sim.surface == 1u) {
             let f_s = color_field_force(normal, lap_color);
             force += f_s.xyz;
             flag = f_s.w;
+        } else if (sim.surface == 2u) {
+            flag = normals[i].w;
         }
-        let a = force / rho_i + sim.gravity.xyz;
+        let a = force / rho_i + sim.gravity.xyz - sim.akinci.x * akinci;
         a_np[i] = vec4<f32>(a, flag);
         let bound = length(v_i + sim.dfsph.x * a);
         if (bound <= 3.4028234e38) {

@@ -17,6 +17,8 @@
 @group(0) @binding(6) var<storage, read_write> x_out: array<vec4<f32>>;
 @group(0) @binding(7) var<storage, read_write> v_out: array<vec4<f32>>;
 @group(0) @binding(8) var<storage, read_write> partials: array<Partial>;
+// Akinci et al. 2013's normals (normals.wgsl), read when sim.surface == 2.
+@group(0) @binding(9) var<storage, read> normals: array<vec4<f32>>;
 
 @compute @workgroup_size(256)
 fn forces_and_integrate(@builtin(workgroup_id) wid: vec3<u32>,
@@ -39,6 +41,11 @@ fn forces_and_integrate(@builtin(workgroup_id) wid: vec3<u32>,
         var f_v = vec3<f32>(0.0);
         var normal = vec3<f32>(0.0);
         var lap_color = 0.0;
+        var akinci = vec3<f32>(0.0);
+        var n_i = vec3<f32>(0.0);
+        if (sim.surface == 2u) {
+            n_i = normals[i].xyz;
+        }
         var neighbours = 0u;
         let c = cell_coord(x_i);
         for (var dz = -1; dz <= 1; dz++) {
@@ -65,10 +72,12 @@ fn forces_and_integrate(@builtin(workgroup_id) wid: vec3<u32>,
                         f_p += (m * (p_over_rho_i + rho_i * p_j / (rho_j * rho_j)) * q * q) * x_ij;
                     }
                     f_v += viscous_term(vol, r, r2, x_ij, v[j].xyz - v_i);
-                    if (sim.surface != 0u) {
+                    if (sim.surface == 1u) {
                         let gq = vol * q;
                         normal += (gq * q) * x_ij;
                         lap_color += gq * (three_h2 - 7.0 * r2);
+                    } else if (sim.surface == 2u) {
+                        akinci += akinci_term(x_ij, r, rho_i, rho_j, n_i, normals[j].xyz);
                     }
                 }
             }
@@ -81,12 +90,14 @@ fn forces_and_integrate(@builtin(workgroup_id) wid: vec3<u32>,
         }
         var force = pressure_factor * f_p + sim.material.w * (viscosity_factor() * f_v);
         var flag = 0.0;
-        if (sim.surface != 0u) {
+        if (sim.surface == 1u) {
             let f_s = color_field_force(normal, lap_color);
             force += f_s.xyz;
             flag = f_s.w;
+        } else if (sim.surface == 2u) {
+            flag = normals[i].w;
         }
-        let a = force / rho_i + sim.gravity.xyz;
+        let a = force / rho_i + sim.gravity.xyz - sim.akinci.x * akinci;
         // Symplectic Euler, then the walls.
         let dt = sim.surface_dt.z;
         var v_new = v_i + dt * a;

@@ -76,3 +76,24 @@ fn color_field_force(normal_sum: vec3<f32>, lap_sum: f32) -> vec4<f32> {
     }
     return vec4<f32>(0.0);
 }
+
+// One pair's term of Akinci et al. 2013's surface acceleration on i, before -gamma:
+// K_ij (x_ij m C(r)/r + n_i - n_j), K_ij = 2 rho_0 / (rho_i + rho_j), with their cohesion
+// spline C (akinci2013.rs's CohesionSpline; akinci = (gamma, m 32 / (pi h^9), h^6 / 64,
+// threshold^2)). Zero for j = i.
+fn akinci_term(x_ij: vec3<f32>, r: f32, rho_i: f32, rho_j: f32, n_i: vec3<f32>,
+               n_j: vec3<f32>) -> vec3<f32> {
+    let h = sim.kernel.x;
+    var over_r = 0.0;
+    if (r > 0.0 && r <= h) {
+        let u = h - r;
+        let c = u * u * u * r * r;
+        if (2.0 * r > h) {
+            over_r = sim.akinci.y * c;
+        } else {
+            over_r = sim.akinci.y * (2.0 * c - sim.akinci.z / r);
+        }
+    }
+    let k_ij = 2.0 * sim.material.x / (rho_i + rho_j);
+    return (x_ij * over_r + (n_i - n_j)) * k_ij;
+}

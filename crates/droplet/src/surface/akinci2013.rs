@@ -81,15 +81,17 @@ pub fn cohesion_spline(h: Real, r: Real) -> Real {
 }
 
 /// $m\,C(r)/r$ with the constants of [`cohesion_spline`] computed once (the force pass's
-/// form: the cohesion on $i$ is $-\gamma K_{ij}\,x_{ij}\,m C(r)/r$).
-struct CohesionSpline {
+/// form: the cohesion on $i$ is $-\gamma K_{ij}\,x_{ij}\,m C(r)/r$). The GPU backend
+/// takes its constants ([`CohesionSpline::constants`]).
+pub struct CohesionSpline {
     h: Real,
     norm: Real,
     offset: Real,
 }
 
 impl CohesionSpline {
-    fn new(h: Real, mass: Real) -> Self {
+    /// The spline for support radius `h` (m) and particle mass `mass` (kg).
+    pub fn new(h: Real, mass: Real) -> Self {
         Self {
             h,
             norm: mass * 32.0 / (std::f32::consts::PI * h.powi(9)),
@@ -97,8 +99,15 @@ impl CohesionSpline {
         }
     }
 
+    /// `(m 32 / (pi h^9), h^6 / 64)`: $m C(r)/r$ is `norm` $(h - r)^3 r^2$ for
+    /// $r > h/2$ and `norm` $(2 (h - r)^3 r^2 - $ `offset` $/ r)$ below.
+    pub fn constants(&self) -> (Real, Real) {
+        (self.norm, self.offset)
+    }
+
+    /// $m\,C(r)/r$.
     #[inline(always)]
-    fn over_r(&self, r: Real) -> Real {
+    pub fn over_r(&self, r: Real) -> Real {
         if r <= 0.0 || r > self.h {
             return 0.0;
         }
