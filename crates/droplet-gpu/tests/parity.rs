@@ -47,6 +47,30 @@ fn v3(a: [f32; 3]) -> Vec3A {
     Vec3A::from(a)
 }
 
+/// A thrown block's momentum and centre of mass on both backends at `step`: momentum
+/// within 1 % of the block's initial momentum m N |v0| (1.8 m/s; wall hits change it by
+/// O(1) of that, and 1 % absorbs the drift of splash trajectories over a few hundred
+/// steps), the centre of mass within a tenth of a spacing (2 mm), no particle outside.
+fn assert_thrown_block_agrees(step: u32, c: &dyn Backend, g: &dyn Backend) {
+    let (dc, dg) = (c.diagnostics(), g.diagnostics());
+    let scale = c.params().particle_mass as f64 * c.len() as f64 * 1.8;
+    for k in 0..3 {
+        assert!(
+            (dc.momentum[k] - dg.momentum[k]).abs() < 0.01 * scale,
+            "step {step}: momentum {:?} (GPU) vs {:?} (CPU)",
+            dg.momentum,
+            dc.momentum
+        );
+        assert!(
+            (dc.center_of_mass[k] - dg.center_of_mass[k]).abs() < 2e-3,
+            "step {step}: centre of mass {:?} (GPU) vs {:?} (CPU)",
+            dg.center_of_mass,
+            dc.center_of_mass
+        );
+    }
+    assert_eq!(dg.particles_outside, 0);
+}
+
 /// A water column at rest in a box, the seed's method: 8 x 12 x 8 = 768 particles.
 const COLUMN: &str = "version = 1\n[simulation]\nparticle_spacing = 0.02\ntime_step = 4e-4\n\
     [material]\nviscosity = 5.0\n[container]\nsize = 0.4\nrestitution = 0.3\n\
@@ -137,8 +161,6 @@ fn momentum_centre_of_mass_and_density_errors_match_the_cpu() {
     }
     let mut c = cpu(s.clone());
     let Some(mut g) = gpu(s) else { return };
-    let n = c.len() as f64;
-    let m = c.params().particle_mass as f64;
     for step in 1..=200 {
         let (rc, rg) = (c.step().unwrap(), g.step().unwrap());
         assert_eq!(rc.time_step, rg.time_step);
@@ -162,27 +184,8 @@ fn momentum_centre_of_mass_and_density_errors_match_the_cpu() {
             );
         }
         if step % 20 == 0 {
+            assert_thrown_block_agrees(step, c.as_ref(), &g);
             let (dc, dg) = (c.diagnostics(), g.diagnostics());
-            // Momentum: the scale is the block's initial momentum, m N |v0| (1.8 m/s);
-            // wall hits change it by O(1) of that. 1 % of the scale absorbs the drift of
-            // splash trajectories over 200 steps.
-            let scale = m * n * 1.8;
-            for k in 0..3 {
-                assert!(
-                    (dc.momentum[k] - dg.momentum[k]).abs() < 0.01 * scale,
-                    "step {step}: momentum {:?} (GPU) vs {:?} (CPU)",
-                    dg.momentum,
-                    dc.momentum
-                );
-                // Centre of mass: within a tenth of a spacing (2 mm).
-                assert!(
-                    (dc.center_of_mass[k] - dg.center_of_mass[k]).abs() < 2e-3,
-                    "step {step}: centre of mass {:?} (GPU) vs {:?} (CPU)",
-                    dg.center_of_mass,
-                    dc.center_of_mass
-                );
-            }
-            assert_eq!(dg.particles_outside, 0);
             // Neighbour counts are integers over the same positions up to round-off.
             assert!(
                 (dc.average_neighbours - dg.average_neighbours).abs()
@@ -572,8 +575,6 @@ fn dfsph_in_a_turning_box_matches_the_cpu() {
     }
     let mut c = cpu(s.clone());
     let Some(mut g) = gpu(s) else { return };
-    let n = c.len() as f64;
-    let m = c.params().particle_mass as f64;
     for step in 1..=150 {
         let (rc, rg) = (c.step().unwrap(), g.step().unwrap());
         // One particle's speed sets the step: after the splash (step ~100) round-off has
@@ -585,24 +586,7 @@ fn dfsph_in_a_turning_box_matches_the_cpu() {
             rc.time_step
         );
         if step % 25 == 0 {
-            let (dc, dg) = (c.diagnostics(), g.diagnostics());
-            // As the seed's thrown block: 1 % of its initial momentum, 2 mm.
-            let scale = m * n * 1.8;
-            for k in 0..3 {
-                assert!(
-                    (dc.momentum[k] - dg.momentum[k]).abs() < 0.01 * scale,
-                    "step {step}: momentum {:?} (GPU) vs {:?} (CPU)",
-                    dg.momentum,
-                    dc.momentum
-                );
-                assert!(
-                    (dc.center_of_mass[k] - dg.center_of_mass[k]).abs() < 2e-3,
-                    "step {step}: centre of mass {:?} (GPU) vs {:?} (CPU)",
-                    dg.center_of_mass,
-                    dc.center_of_mass
-                );
-            }
-            assert_eq!(dg.particles_outside, 0);
+            assert_thrown_block_agrees(step, c.as_ref(), &g);
         }
     }
     assert!(g.container().orientation.to_axis_angle().1 > 0.1);

@@ -102,24 +102,10 @@ fn forces_and_integrate(@builtin(workgroup_id) wid: vec3<u32>,
         let dt = sim.surface_dt.z;
         var v_new = v_i + dt * a;
         var x_new = x_i + dt * v_new;
-        mine.wall_clamps = collide(&x_new, &v_new);
+        let clamped = collide(&x_new, &v_new);
         x_out[i] = vec4<f32>(x_new, 0.0);
         v_out[i] = vec4<f32>(v_new, flag);
-        let rho_0 = sim.material.x;
-        let error = max(rho_i - rho_0, 0.0) / rho_0;
-        mine.max_density_error = error;
-        mine.sum_density_error = error;
-        if (is_finite3(x_new) && is_finite3(v_new)) {
-            mine.max_speed = length(v_new);
-        } else {
-            mine.first_bad = i;
-        }
-        let acc_len = length(a);
-        if (acc_len <= 3.4028234e38) {
-            mine.max_acceleration = acc_len;
-        }
-        mine.neighbours = neighbours;
-        mine.surface_particles = u32(flag);
+        mine = step_figures(i, rho_i, x_new, v_new, a, clamped, neighbours, flag);
     }
     let all = fold_workgroup(lid, mine);
     if (lid == 0u) {
