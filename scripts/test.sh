@@ -11,10 +11,14 @@ if [ "${1:-}" = "--long" ]; then
 fi
 
 echo "== system packages: a Vulkan driver for the GPU backend's parity tests (Mesa's lavapipe runs"
-echo "   wgpu compute on the CPU) and Chromium for the viewer's browser tests, with one apt-get update"
+echo "   wgpu compute on the CPU), Chromium for the viewer's browser tests, OpenMPI and libclang for"
+echo "   the decomposed runs (feature mpi), with one apt-get update"
 packages=()
 if ! ls /usr/share/vulkan/icd.d/lvp_icd.*.json > /dev/null 2>&1; then packages+=(mesa-vulkan-drivers); fi
 if [ ! -x /usr/bin/chromium ]; then packages+=(chromium); fi
+for package in libopenmpi-dev openmpi-bin libclang-dev; do
+  if ! dpkg -s "$package" > /dev/null 2>&1; then packages+=("$package"); fi
+done
 if [ ${#packages[@]} -gt 0 ]; then
   sudo=""
   if [ "$(id -u)" -ne 0 ]; then sudo="sudo"; fi
@@ -41,6 +45,13 @@ cargo clippy --release --workspace --all-targets -- -D warnings
 
 echo "== Rust tests (release: the physics tests run small scenes for real)"
 cargo test --release --workspace
+
+echo "== MPI: droplet built with --features mpi; mpirun -n 2 and -n 3 against one process"
+# The mpi-enabled binary replaces target/release/droplet; without mpirun it runs as one
+# process, bit for bit as the default build, so the steps below can use it.
+cargo clippy --release -p droplet-mpi -p droplet-cli --features droplet-cli/mpi --all-targets -- -D warnings
+cargo build --release -p droplet-cli --features mpi
+cargo test --release -p droplet-mpi -p droplet-cli --features droplet-cli/mpi --lib --test mpi --test cli
 
 echo "== outputs read back with the readers of ParaView, Blender and Houdini users (Python vtk, plyfile, usd-core, a BGEO reader)"
 if [ ! -x target/pyenv/bin/python ]; then

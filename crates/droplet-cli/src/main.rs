@@ -1,6 +1,8 @@
 //! `droplet`: run, benchmark and view SPH scenes. See `droplet --help`.
 
 mod bench;
+mod decomposed;
+mod launch;
 mod mesh;
 mod progress;
 mod run;
@@ -44,6 +46,17 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let (name, decomposes) = match &cli.command {
+        Command::Run(_) => ("run", true),
+        Command::Bench(_) => ("bench", false),
+        Command::Validate(_) => ("validate", false),
+        Command::Mesh(_) => ("mesh", false),
+        Command::View(_) => ("view", false),
+    };
+    if let Err(e) = launch::refuse_undecomposed(name, decomposes) {
+        eprintln!("error: {e:#}");
+        return ExitCode::FAILURE;
+    }
     let result = match cli.command {
         Command::Run(args) => run::run(args),
         Command::Bench(args) => bench::bench(args),

@@ -11,12 +11,14 @@ pub struct Progress {
     started: Instant,
     last_line: u64,
     label: String,
+    /// Prints nothing (the ranks other than 0 of a decomposed run).
+    quiet: bool,
 }
 
 impl Progress {
-    /// A bar when stderr is a terminal; otherwise a line at every 10 %.
-    pub fn new(total: u64, label: &str) -> Self {
-        let bar = std::io::stderr().is_terminal().then(|| {
+    /// A bar when stderr is a terminal; otherwise a line at every 10 %; nothing if `quiet`.
+    pub fn new(total: u64, label: &str, quiet: bool) -> Self {
+        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
             let bar = ProgressBar::new(total);
             bar.set_style(
                 ProgressStyle::with_template(
@@ -34,12 +36,14 @@ impl Progress {
             started: Instant::now(),
             last_line: 0,
             label: label.into(),
+            quiet,
         }
     }
 
     /// Reports that `done` steps are complete, with a short status text.
     pub fn set(&mut self, done: u64, status: &str) {
-        if let Some(bar) = &self.bar {
+        if self.quiet {
+        } else if let Some(bar) = &self.bar {
             bar.set_position(done);
             if !status.is_empty() {
                 bar.set_message(format!("{} {status}", self.label));
@@ -59,7 +63,8 @@ impl Progress {
     pub fn println(&self, message: &str) {
         match &self.bar {
             Some(bar) => bar.println(message),
-            None => eprintln!("{message}"),
+            None if !self.quiet => eprintln!("{message}"),
+            None => {}
         }
     }
 

@@ -62,6 +62,17 @@ pub struct RunArgs {
     /// Surface reconstruction options for --mesh.
     #[command(flatten)]
     pub mesh_params: crate::mesh::MeshParamArgs,
+    /// Under mpirun: move the slab cuts when the largest rank's particle count exceeds the
+    /// mean by more than this fraction (docs/mpi.md).
+    #[cfg(feature = "mpi")]
+    #[arg(long, default_value_t = droplet_mpi::DEFAULT_BALANCE_TOLERANCE, value_name = "FRACTION")]
+    pub balance_tolerance: f64,
+    /// Under mpirun: the halo as a multiple of the width the methods need. Below 1 the
+    /// results are wrong; for the tests that show their tolerances catch a missing ghost
+    /// layer.
+    #[cfg(feature = "mpi")]
+    #[arg(long, default_value_t = 1.0, hide = true)]
+    pub halo_scale: f32,
 }
 
 /// Contents of `summary.json`.
@@ -100,6 +111,13 @@ pub struct Summary {
     pub threads: usize,
     /// "completed" or the blow-up message.
     pub status: String,
+    /// Processes the scene was decomposed over (1 without mpirun).
+    pub ranks: usize,
+    /// Particles each rank owned at the end, rank by rank (one entry without mpirun).
+    pub particles_per_rank: Vec<usize>,
+    /// A decomposed run's communication and balance figures (absent without mpirun).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mpi: Option<crate::decomposed::MpiSummary>,
 }
 
 /// Runs `droplet run`.
@@ -108,7 +126,11 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         Some(path) => Scene::load(path)?,
         None => Scene::default_scene(),
     };
-    run_scene(&scene, &args)
+    #[cfg(feature = "mpi")]
+    if crate::launch::launched_ranks().is_some() {
+        return crate::decomposed::run(&scene, &args, run_scene);
+    }
+    run_scene(&scene, &args, None)
 }
 
 /// Frame `index`'s file name: `frame_000012.ply` (`.vtp`, `.bgeo.gz`), or
@@ -120,25 +142,26 @@ fn frame_name(index: u64, format: OutputFormat) -> String {
     }
 }
 
+/// Writes `frame` as frame `index`; returns its file name.
 fn write_frame(
     dir: &Path,
     index: u64,
     format: OutputFormat,
     sim: &dyn Backend,
+    frame: &droplet::Frame,
 ) -> anyhow::Result<String> {
     let name = frame_name(index, format);
     let path = dir.join(&name);
-    let frame = sim.frame();
     let meta = io::FrameMeta::of(sim.params());
     match format {
         // A value clip of frames.usda: its values are time samples at the frame's number.
         OutputFormat::Usd => io::usd::save_points(
             &path,
-            &frame,
+            frame,
             meta.particle_spacing,
             io::usd::Timing::Sample(index as f64),
         ),
-        _ => io::save_frame_as(&path, &frame, format, &meta),
+        _ => io::save_frame_as(&path, frame, format, &meta),
     }
     .with_context(|| format!("writing {}", path.display()))?;
     Ok(name)
@@ -325,7 +348,15 @@ impl EarlierOutputs {
     }
 }
 
-fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
+/// Runs `scene` alone (`decomposed` None) or as one rank of a decomposed run: then every
+/// rank steps its share and takes part in the collective calls (frames, diagnostics), and
+/// rank 0 alone checks and writes the output directory and reports progress.
+pub(crate) fn run_scene(
+    scene: &Scene,
+    args: &RunArgs,
+    decomposed: Option<&crate::decomposed::Rank>,
+) -> anyhow::Result<()> {
+    let writer = decomposed.is_none_or(|d| d.rank == 0);
     let file = &scene.file;
     let dt = file.simulation.time_step as f64;
     // With a fixed time step the run is a number of steps; with an adaptive one it runs
@@ -358,54 +389,65 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from(&file.output.directory));
     // Refuse before the (possibly long) build; remove only once the scene is built.
-    let earlier = EarlierOutputs::find(&dir)?;
-    if !args.overwrite {
-        earlier.refuse(&dir)?;
-    }
-    std::fs::create_dir_all(&dir)
-        .with_context(|| format!("creating output directory {}", dir.display()))?;
+    let earlier = if writer {
+        let earlier = EarlierOutputs::find(&dir)?;
+        if !args.overwrite {
+            earlier.refuse(&dir)?;
+        }
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("creating output directory {}", dir.display()))?;
+        earlier
+    } else {
+        EarlierOutputs::default()
+    };
 
-    let mut sim = droplet_gpu::build(
-        scene.resolve()?,
-        args.backend,
-        Threads::from_count(args.threads),
-    )?;
+    let mut sim = match decomposed {
+        Some(rank) => rank.build(scene.resolve()?, args)?,
+        None => droplet_gpu::build(
+            scene.resolve()?,
+            args.backend,
+            Threads::from_count(args.threads),
+        )?,
+    };
     // Meshing (splashsurf) runs on rayon too: a pool of the same size, apart from the
     // backend's (a call into one pool from a worker of another busy-waits).
     let mesh_pool = match &mesh_params {
-        Some(_) => Some(
+        Some(_) if writer => Some(
             rayon::ThreadPoolBuilder::new()
                 .num_threads(sim.threads())
                 .build()?,
         ),
-        None => None,
+        _ => None,
     };
-    if args.overwrite {
+    if args.overwrite && writer {
         earlier.remove(&dir)?;
     }
     let label = file.name.clone().unwrap_or_else(|| scene.origin.clone());
-    eprintln!(
-        "droplet: {label}: {} particles, {}, {} backend, {} threads, output {}",
-        sim.len(),
-        if by_time {
-            format!(
-                "{duration} s simulated with an adaptive time step (start {} s)",
-                file.simulation.time_step
-            )
-        } else {
-            format!("{steps} steps of {} s", file.simulation.time_step)
-        },
-        sim.name(),
-        sim.threads(),
-        dir.display()
-    );
+    let ranks = decomposed.map_or(String::new(), |d| format!(" x {} ranks", d.ranks));
+    if writer {
+        eprintln!(
+            "droplet: {label}: {} particles, {}, {} backend, {} threads{ranks}, output {}",
+            sim.len(),
+            if by_time {
+                format!(
+                    "{duration} s simulated with an adaptive time step (start {} s)",
+                    file.simulation.time_step
+                )
+            } else {
+                format!("{steps} steps of {} s", file.simulation.time_step)
+            },
+            sim.name(),
+            sim.threads(),
+            dir.display()
+        );
+    }
     // Progress in steps, or in milliseconds of simulated time for adaptive runs.
     let total = if by_time {
         (duration * 1000.0).ceil() as u64
     } else {
         steps
     };
-    let mut progress = Progress::new(total, &label);
+    let mut progress = Progress::new(total, &label, !writer);
     let mut frames = 0u64;
     let mut pvd = Vec::new();
     // The USD stage: frames.usda for USD frames (with the surface if meshes are USD too),
@@ -418,11 +460,17 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
     };
     let mut save = |sim: &dyn Backend, frames: &mut u64| -> anyhow::Result<()> {
         if !args.no_frames {
-            let name = write_frame(&dir, *frames, format, sim)?;
+            // Collective in a decomposed run: every rank sends its share to rank 0.
+            let frame = sim.frame();
+            if !writer {
+                *frames += 1;
+                return Ok(());
+            }
+            let name = write_frame(&dir, *frames, format, sim, &frame)?;
             if let Some(params) = &mesh_params {
                 let frame_path = dir.join(&name);
                 let mesh_path = dir.join(crate::mesh::mesh_name(&frame_path, args.mesh_format));
-                let positions = sim.frame().positions;
+                let positions = frame.positions;
                 let pool = mesh_pool.as_ref().expect("built with the mesh parameters");
                 pool.install(|| {
                     let time_code = *frames as f64;
@@ -551,6 +599,11 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
         }
     }
     progress.finish();
+    // Collective in a decomposed run (like the diagnostics below).
+    let (ranks, particles_per_rank, mpi) = match decomposed {
+        Some(rank) => rank.finish(),
+        None => (1, vec![sim.len()], None),
+    };
     let summary = Summary {
         scene: scene.origin.clone(),
         particles: sim.len(),
@@ -567,7 +620,16 @@ fn run_scene(scene: &Scene, args: &RunArgs) -> anyhow::Result<()> {
         wall_clamps,
         threads: sim.threads(),
         status: status.clone(),
+        ranks,
+        particles_per_rank,
+        mpi,
     };
+    if !writer {
+        if summary.status != "completed" {
+            bail!("{status}");
+        }
+        return Ok(());
+    }
     let json = serde_json::to_string_pretty(&summary)?;
     io::write_atomically(&dir.join("summary.json"), |w| w.write_all(json.as_bytes()))
         .with_context(|| format!("writing {}/summary.json", dir.display()))?;

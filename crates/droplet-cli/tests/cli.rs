@@ -345,3 +345,43 @@ fn bench_on_the_gpu_backend_reports_device_stage_times_and_memory() {
         assert!(stages.starts_with("unavailable"), "{stages}");
     }
 }
+
+/// Started by an MPI launcher with several processes (its environment says so), a command
+/// this build would not split between them is refused instead of every process computing
+/// the whole scene: any command without the `mpi` feature, any but `run` with it.
+#[test]
+fn several_mpi_processes_without_decomposition_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write(dir.path(), "small.toml", SMALL);
+    let scene = scene.to_str().unwrap();
+    let command: &[&str] = if cfg!(feature = "mpi") {
+        &[
+            "bench",
+            "--steps",
+            "1",
+            "--warmup",
+            "0",
+            "--particles",
+            "100",
+        ]
+    } else {
+        &["run", scene, "--steps", "1"]
+    };
+    for var in ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE"] {
+        let out = droplet()
+            .args(command)
+            .current_dir(dir.path())
+            .env(var, "2")
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let expected = if cfg!(feature = "mpi") {
+            "only `droplet run` is decomposed"
+        } else {
+            "built without the `mpi` feature"
+        };
+        assert!(stderr.contains(expected), "{var}: {stderr}");
+        assert!(!dir.path().join("out").exists(), "{var}: it ran");
+    }
+}

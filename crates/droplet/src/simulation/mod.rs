@@ -39,6 +39,16 @@ pub use crate::params::{GravityMode, Params, ViscosityKernel, default_surface_th
 pub use crate::report::{BlowUp, Frame, StageTimings, StepReport};
 pub use forces::equation_of_state;
 
+/// The id bit that marks a *ghost*: a copy of a particle another process owns, stepped with
+/// the others so that the owned particles near a cut see all their neighbours
+/// ([`Simulation::replace_particles`]). A step leaves ghosts out of its report (speeds,
+/// compression, wall clamps, corrections), of the health checks and of the largest
+/// acceleration that the next adaptive step reads ([`Simulation::max_acceleration`]), and
+/// [`Simulation::frame`] skips them (their ids are out of range); their results are
+/// discarded by whoever sent them. `average_density_error` still averages over every slot.
+/// No particle of one process has it: ids stay below `2^31`.
+pub const GHOST_ID_FLAG: u32 = 1 << 31;
+
 /// Per-particle state in slot order, plus reorder scratch. See the module docs.
 #[derive(Clone, Debug, Default)]
 struct Particles {
@@ -88,6 +98,9 @@ pub struct Simulation {
     boundary: Option<Box<BoundaryParticles>>,
     /// Largest |a| of the last step (for the adaptive time step).
     max_acceleration: Real,
+    /// A time step imposed from outside ([`Simulation::impose_time_step`]) instead of the
+    /// adaptive one.
+    imposed_time_step: Option<Real>,
 }
 
 impl Simulation {
@@ -153,6 +166,7 @@ impl Simulation {
             surface: ChosenSurfaceMethod::new(params.surface_tension_method),
             boundary: None,
             max_acceleration: 0.0,
+            imposed_time_step: None,
         };
         // Densities and pressures of the initial state, so frame 0 carries real values.
         sim.sort_particles();
@@ -289,6 +303,86 @@ impl Simulation {
         self.check_replacement("velocities", velocities)?;
         self.particles.v.copy_from_slice(velocities);
         Ok(())
+    }
+
+    /// Replaces the whole fluid particle set with `ids`, `positions` (m) and `velocities`
+    /// (m/s), one entry each per particle; for a process that steps its share of a
+    /// decomposed domain plus copies of its neighbours' particles (ids with
+    /// [`GHOST_ID_FLAG`]). Ids must be distinct; those without the flag are what
+    /// [`Simulation::frame`] writes, when they are below the new count. Densities and
+    /// pressures are the rest state until the next step or
+    /// [`Simulation::recompute_densities`]. Refused without a change for the pressure solvers
+    /// that keep per-particle state between steps (DFSPH's warm-start pressures), for arrays
+    /// of different lengths and for non-finite values.
+    pub fn replace_particles(
+        &mut self,
+        ids: Vec<u32>,
+        positions: Vec<Vec3A>,
+        velocities: Vec<Vec3A>,
+    ) -> Result<(), BuildError> {
+        if self.params.pressure_solver == crate::solver::PressureSolver::Dfsph {
+            return Err(BuildError::InvalidSetup(
+                "replacing the particle set of a dfsph simulation would lose its warm-start \
+                 pressures"
+                    .into(),
+            ));
+        }
+        if ids.len() != positions.len() || ids.len() != velocities.len() {
+            return Err(BuildError::InvalidSetup(format!(
+                "{} ids, {} positions and {} velocities",
+                ids.len(),
+                positions.len(),
+                velocities.len()
+            )));
+        }
+        let bad = |values: &[Vec3A]| values.iter().position(|v| !v.is_finite());
+        for (what, values) in [("positions", &positions), ("velocities", &velocities)] {
+            if let Some(k) = bad(values) {
+                return Err(BuildError::InvalidSetup(format!(
+                    "{what}: entry {k} (particle id {}) is not finite: {}",
+                    ids[k], values[k]
+                )));
+            }
+        }
+        let n = ids.len();
+        let (rho_0, m) = (self.params.rest_density, self.params.particle_mass);
+        let p = &mut self.particles;
+        p.ids = ids;
+        p.x = positions;
+        p.v = velocities;
+        p.density.clear();
+        p.density.resize(n, rho_0);
+        p.pressure.clear();
+        p.pressure.resize(n, 0.0);
+        p.volume.clear();
+        p.volume.resize(n, m / rho_0);
+        p.acceleration.clear();
+        p.acceleration.resize(n, Vec3A::ZERO);
+        p.surface_flag.clear();
+        p.surface_flag.resize(n, 0);
+        Ok(())
+    }
+
+    /// Sorts the particles and computes the densities and pressures of the current state,
+    /// as at construction (after [`Simulation::replace_particles`], for frames of the
+    /// initial state).
+    pub fn recompute_densities(&mut self) {
+        self.sort_particles();
+        self.compute_densities();
+    }
+
+    /// Imposes the time step (s) of the following steps instead of the adaptive one (a
+    /// decomposed run chooses one step for all its processes from global maxima with
+    /// [`Params::adapted_time_step`]); `None` goes back to `params`. The value is written
+    /// to `params.time_step` at the point of the step where the adaptive step would be.
+    pub fn impose_time_step(&mut self, time_step: Option<Real>) {
+        self.imposed_time_step = time_step;
+    }
+
+    /// Largest acceleration |a| of the last step over the particles that are not ghosts
+    /// (m/s^2): the force bound of the next adaptive step reads it.
+    pub fn max_acceleration(&self) -> Real {
+        self.max_acceleration
     }
 
     /// The checks of [`Simulation::set_positions`] and [`Simulation::set_velocities`].

@@ -1,7 +1,7 @@
 //! The end of a step: the adaptive time step, symplectic Euler with the walls, and the
 //! health checks that turn a blow-up into a report.
 
-use super::{BlowUp, Simulation, StepReport};
+use super::{BlowUp, GHOST_ID_FLAG, Simulation, StepReport};
 use crate::Real;
 use crate::container::BoxFrame;
 use crate::neighbours::CHUNK;
@@ -17,7 +17,9 @@ impl Simulation {
     /// $\Delta t$ (as BK17's implementation in SPlisHSPlasH does): a falling or impacting
     /// particle's speed grows within the step.
     pub(super) fn adapt_time_step(&mut self, speed_within_step: bool) {
-        if self.params.adaptive_time_step.is_some() {
+        if let Some(time_step) = self.imposed_time_step {
+            self.params.time_step = time_step;
+        } else if self.params.adaptive_time_step.is_some() {
             let p = &self.particles;
             let dt = if speed_within_step {
                 self.params.time_step
@@ -52,19 +54,22 @@ impl Simulation {
         let margin = 0.1 * self.params.support_radius;
         let p = &mut self.particles;
         // Per particle: (speed, compression, first non-finite slot, safety-net corrections,
-        // |a|, wall clamps).
+        // |a|, wall clamps); a ghost (GHOST_ID_FLAG) counts as a resting, healthy particle.
         let (max_speed, max_density_error, bad, corrections, max_acceleration, clamped) =
-            (&mut p.x, &mut p.v, &p.acceleration, &p.density)
+            (&mut p.x, &mut p.v, &p.acceleration, &p.density, &p.ids)
                 .into_par_iter()
                 .enumerate()
                 .with_min_len(CHUNK)
-                .map(|(i, (x, v, a, rho))| {
+                .map(|(i, (x, v, a, rho, id))| {
                     let a_len = a.length();
                     *v += dt * *a;
                     *x += dt * *v;
                     let clamped = frame.collide(x, v);
                     let corrected = boundary.is_some_and(|b| b.push_out(&container, margin, x, v));
                     let finite = x.is_finite() && v.is_finite();
+                    if id & GHOST_ID_FLAG != 0 {
+                        return (0.0, 0.0, usize::MAX, 0, 0.0, 0);
+                    }
                     (
                         v.length(),
                         (*rho - rho_0).max(0.0) / rho_0,
@@ -132,7 +137,9 @@ impl Simulation {
             });
         }
         if report.max_speed * dt > h {
-            let slot = p.v.iter().position(|v| v.length() * dt > h).unwrap_or(0);
+            let slot = (p.v.iter().zip(&p.ids))
+                .position(|(v, id)| id & GHOST_ID_FLAG == 0 && v.length() * dt > h)
+                .unwrap_or(0);
             return Err(BlowUp {
                 step: self.step,
                 time: self.time,

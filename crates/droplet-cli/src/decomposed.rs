@@ -1,0 +1,158 @@
+//! `droplet run` under mpirun (feature `mpi`): this process is one rank of a run whose
+//! scene is split into slabs ([`droplet_mpi::MpiBackend`]); rank 0 writes the frames and
+//! summary.json, with the per-rank figures of [`MpiSummary`]. docs/mpi.md.
+
+use serde::Serialize;
+
+/// The communication and balance figures of a decomposed run in summary.json: per rank,
+/// rank by rank, averaged over the steps where it says "per step".
+#[derive(Serialize, Debug, Clone, Default)]
+pub struct MpiSummary {
+    /// Axis of the slabs at the end (0, 1, 2 for x, y, z).
+    pub axis: usize,
+    /// Halo width (m): ghosts come from this far beyond a rank's slab.
+    pub halo_width: f32,
+    /// The load-balance tolerance (fraction of the mean owned count).
+    pub balance_tolerance: f64,
+    /// Times the cuts moved.
+    pub rebalances: u64,
+    /// Wall time of those rebalances, the slowest rank's (s).
+    pub rebalance_seconds: f64,
+    /// Ghosts each rank received in the last step.
+    pub ghosts_per_rank: Vec<usize>,
+    /// Bytes of ghosts each rank sent per step.
+    pub ghost_bytes_per_step: Vec<f64>,
+    /// Bytes of migrating particles each rank sent per step (rebalances included).
+    pub migration_bytes_per_step: Vec<f64>,
+    /// Wall time of each rank's local step (owned + ghosts) per step (s).
+    pub compute_seconds_per_step: Vec<f64>,
+    /// Wall time of each rank's ghost and migration exchanges per step (s).
+    pub exchange_seconds_per_step: Vec<f64>,
+    /// Wall time each rank waited in the step's global reductions per step (s): the load
+    /// imbalance plus the reductions' latency.
+    pub wait_seconds_per_step: Vec<f64>,
+}
+
+/// This process's place in a decomposed run.
+pub struct Rank {
+    /// This rank.
+    pub rank: usize,
+    /// The number of ranks.
+    pub ranks: usize,
+    #[cfg(feature = "mpi")]
+    backend: std::cell::RefCell<Option<Built>>,
+    #[cfg(not(feature = "mpi"))]
+    never: std::convert::Infallible,
+}
+
+#[cfg(feature = "mpi")]
+struct Built {
+    stats: std::sync::Arc<std::sync::Mutex<droplet_mpi::MpiStats>>,
+    axis: usize,
+    halo_width: f32,
+    balance_tolerance: f64,
+}
+
+#[cfg(not(feature = "mpi"))]
+impl Rank {
+    pub fn build(
+        &self,
+        _setup: droplet::Setup,
+        _args: &crate::run::RunArgs,
+    ) -> anyhow::Result<Box<dyn droplet::Backend>> {
+        match self.never {}
+    }
+
+    pub fn finish(&self) -> (usize, Vec<usize>, Option<MpiSummary>) {
+        match self.never {}
+    }
+}
+
+#[cfg(feature = "mpi")]
+impl Rank {
+    /// This rank's backend: its share of `setup` on the CPU engine.
+    pub fn build(
+        &self,
+        setup: droplet::Setup,
+        args: &crate::run::RunArgs,
+    ) -> anyhow::Result<Box<dyn droplet::Backend>> {
+        let options = droplet_mpi::MpiOptions {
+            balance_tolerance: args.balance_tolerance,
+            halo_scale: args.halo_scale,
+        };
+        let backend = droplet_mpi::MpiBackend::new(
+            setup,
+            droplet::Threads::from_count(args.threads),
+            options,
+        )?;
+        *self.backend.borrow_mut() = Some(Built {
+            stats: backend.stats(),
+            axis: backend.slabs().axis,
+            halo_width: backend.halo(),
+            balance_tolerance: args.balance_tolerance,
+        });
+        Ok(Box::new(backend))
+    }
+
+    /// The ranks, the owned particles per rank and the figures of [`MpiSummary`]
+    /// (collective).
+    pub fn finish(&self) -> (usize, Vec<usize>, Option<MpiSummary>) {
+        let built = self.backend.borrow();
+        let built = built.as_ref().expect("finish() after build()");
+        let local = *built.stats.lock().unwrap_or_else(|e| e.into_inner());
+        let all = droplet_mpi::all_stats(&local);
+        let per_step = |f: fn(&droplet_mpi::MpiStats) -> f64| -> Vec<f64> {
+            all.iter().map(|s| f(s) / s.steps.max(1) as f64).collect()
+        };
+        let summary = MpiSummary {
+            axis: built.axis,
+            halo_width: built.halo_width,
+            balance_tolerance: built.balance_tolerance,
+            rebalances: all.first().map_or(0, |s| s.rebalances),
+            rebalance_seconds: all.iter().map(|s| s.rebalance_seconds).fold(0.0, f64::max),
+            ghosts_per_rank: all.iter().map(|s| s.ghosts).collect(),
+            ghost_bytes_per_step: per_step(|s| s.ghost_bytes_sent as f64),
+            migration_bytes_per_step: per_step(|s| s.migration_bytes_sent as f64),
+            compute_seconds_per_step: per_step(|s| s.compute_seconds),
+            exchange_seconds_per_step: per_step(|s| s.exchange_seconds),
+            wait_seconds_per_step: per_step(|s| s.wait_seconds),
+        };
+        (
+            self.ranks,
+            all.iter().map(|s| s.owned).collect(),
+            Some(summary),
+        )
+    }
+}
+
+/// Runs `droplet run` as one rank: starts MPI, runs the scene with `run_scene`, and on an
+/// error prints it and aborts every rank (the others may be waiting in a collective call).
+#[cfg(feature = "mpi")]
+pub fn run(
+    scene: &droplet::Scene,
+    args: &crate::run::RunArgs,
+    run_scene: fn(&droplet::Scene, &crate::run::RunArgs, Option<&Rank>) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    use droplet_mpi::mpi::traits::Communicator;
+    if args.backend != droplet::BackendKind::Cpu {
+        anyhow::bail!(
+            "under mpirun the scene is decomposed on the cpu backend: --backend {} is not \
+             supported there",
+            args.backend.name()
+        );
+    }
+    let Some(universe) = droplet_mpi::mpi::initialize() else {
+        anyhow::bail!("MPI could not be initialised (was it initialised already?)");
+    };
+    let world = universe.world();
+    let rank = Rank {
+        rank: world.rank() as usize,
+        ranks: world.size() as usize,
+        backend: Default::default(),
+    };
+    if let Err(e) = run_scene(scene, args, Some(&rank)) {
+        eprintln!("error (rank {} of {}): {e:#}", rank.rank, rank.ranks);
+        world.abort(1);
+    }
+    Ok(())
+}
