@@ -85,12 +85,19 @@ fn run(scene: &Path, out: &Path, ranks: usize, extra: &[&str]) -> serde_json::Va
     let output = if ranks == 0 {
         droplet().args(&args).output().unwrap()
     } else {
-        let mut mpirun = Command::new("mpirun");
-        mpirun.args(["--allow-run-as-root", "-n", &ranks.to_string()]);
-        if ranks > 2 {
-            mpirun.arg("--oversubscribe");
-        }
-        mpirun.arg(exe).args(&args).output().unwrap()
+        // More ranks than cores are allowed (--oversubscribe): the test machine may have
+        // two cores, or one.
+        Command::new("mpirun")
+            .args([
+                "--allow-run-as-root",
+                "--oversubscribe",
+                "-n",
+                &ranks.to_string(),
+            ])
+            .arg(exe)
+            .args(&args)
+            .output()
+            .unwrap()
     };
     assert!(
         output.status.success(),

@@ -667,6 +667,76 @@ mod tests {
         }
     }
 
+    /// The block of [`block`] plus a second, compressed block moving at 5 m/s 0.3 m away,
+    /// its ids flagged as ghosts if `flag`.
+    fn with_far_block(sim: &mut Simulation, flag: bool) {
+        let (ids, x, v) = (
+            sim.ids().to_vec(),
+            sim.positions().to_vec(),
+            sim.velocities(),
+        );
+        let mut all_ids = ids.clone();
+        let mut all_x = x.clone();
+        let mut all_v = v.to_vec();
+        let n = ids.len() as u32;
+        for k in 0..ids.len() {
+            let id = n + ids[k];
+            all_ids.push(if flag { id | GHOST_ID_FLAG } else { id });
+            all_x.push(0.7 * x[k] + Vec3A::new(0.3, 0.0, 0.0));
+            all_v.push(Vec3A::new(5.0, 0.0, 0.0));
+        }
+        sim.replace_particles(all_ids, all_x, all_v).unwrap();
+    }
+
+    /// Ghosts are stepped but left out of the report and of the next adaptive step's
+    /// largest acceleration; the same particles unflagged dominate both.
+    #[test]
+    fn ghosts_are_left_out_of_the_step_report() {
+        let mut alone = block();
+        let report = alone.step().unwrap();
+        let mut ghosted = block();
+        with_far_block(&mut ghosted, true);
+        let with_ghosts = ghosted.step().unwrap();
+        assert_eq!(ghosted.len(), 2 * alone.len());
+        let close = |a: Real, b: Real| (a - b).abs() <= 1e-5 * a.abs().max(1.0);
+        assert!(
+            close(with_ghosts.max_speed, report.max_speed),
+            "{with_ghosts:?}"
+        );
+        assert!(close(
+            with_ghosts.max_density_error,
+            report.max_density_error
+        ));
+        assert!(close(ghosted.max_acceleration(), alone.max_acceleration()));
+        let mut unflagged = block();
+        with_far_block(&mut unflagged, false);
+        let counted = unflagged.step().unwrap();
+        assert!(counted.max_speed > 4.9, "{counted:?}");
+        assert!(counted.max_density_error > report.max_density_error + 0.5);
+        assert!(unflagged.max_acceleration() > 10.0 * alone.max_acceleration().max(1e-3));
+    }
+
+    /// An imposed step replaces the adaptive one; replacing the particles is refused for
+    /// DFSPH (its warm-start pressures would not follow) and for mismatched arrays.
+    #[test]
+    fn imposed_time_step_and_refused_replacements() {
+        let mut sim = block();
+        sim.params.adaptive_time_step = Some(Default::default());
+        sim.impose_time_step(Some(1.25e-4));
+        assert_eq!(sim.step().unwrap().time_step, 1.25e-4);
+        sim.impose_time_step(None);
+        assert_ne!(sim.step().unwrap().time_step, 1.25e-4);
+        let (ids, x) = (sim.ids().to_vec(), sim.positions().to_vec());
+        let e = sim
+            .replace_particles(ids.clone(), x.clone(), vec![Vec3A::ZERO; 3])
+            .unwrap_err();
+        assert!(e.to_string().contains("velocities"), "{e}");
+        sim.params.pressure_solver = crate::solver::PressureSolver::Dfsph;
+        let v = vec![Vec3A::ZERO; x.len()];
+        let e = sim.replace_particles(ids, x, v).unwrap_err();
+        assert!(e.to_string().contains("dfsph"), "{e}");
+    }
+
     /// A wrong count or a non-finite value is refused, and nothing changes.
     #[test]
     fn bad_replacements_are_refused_without_a_change() {
