@@ -236,6 +236,9 @@ fn decomposed_matches_one_process(solver: &str, surface_tension: f32) {
                 "{solver}, {ranks} ranks, frame {k}: {d:?}"
             );
         }
+        // The column's collapse drifted the counts apart and the cuts moved (the results
+        // above include the rebalances' migrations).
+        assert!(mpi["rebalances"].as_u64() > Some(0), "{mpi}");
         // The flow moved particles across the cuts.
         assert!(
             mpi["migration_bytes_per_step"]
