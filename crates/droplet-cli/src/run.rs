@@ -625,9 +625,8 @@ pub(crate) fn run_scene(
         mpi,
     };
     if !writer {
-        if summary.status != "completed" {
-            bail!("{status}");
-        }
+        // Rank 0 writes summary.json and reports a blow-up (every rank has the same one):
+        // an error here would abort the run before rank 0 has written.
         return Ok(());
     }
     let json = serde_json::to_string_pretty(&summary)?;
