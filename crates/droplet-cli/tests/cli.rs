@@ -245,10 +245,12 @@ fn no_gpu_adapter(stderr: &str) -> bool {
     missing
 }
 
-#[test]
-fn run_on_the_gpu_backend_writes_every_particle() {
+/// `droplet run` of `text` (a 1000-particle scene) on the GPU backend for 10 steps, one
+/// frame: checks the frame's particle count and the summary, and returns the run's stderr;
+/// `None` where the test skips for want of an adapter.
+fn run_on_the_gpu(text: &str) -> Option<String> {
     let dir = tempfile::tempdir().unwrap();
-    let scene = write(dir.path(), "small.toml", SMALL);
+    let scene = write(dir.path(), "scene.toml", text);
     let out = dir.path().join("out");
     let result = droplet()
         .args([
@@ -262,18 +264,25 @@ fn run_on_the_gpu_backend_writes_every_particle() {
         .args(["--every", "10", "--out", out.to_str().unwrap()])
         .output()
         .unwrap();
-    let stderr = String::from_utf8_lossy(&result.stderr);
+    let stderr = String::from_utf8_lossy(&result.stderr).to_string();
     if !result.status.success() && no_gpu_adapter(&stderr) {
-        return;
+        return None;
     }
     assert!(result.status.success(), "{stderr}");
-    assert!(stderr.contains("gpu backend"), "{stderr}");
     let positions = droplet::io::ply::read_positions(&out.join("frame_000001.ply")).unwrap();
     assert_eq!(positions.len(), 1000);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["status"], "completed");
     assert_eq!(summary["particles_lost"], 0);
+    Some(stderr)
+}
+
+#[test]
+fn run_on_the_gpu_backend_writes_every_particle() {
+    if let Some(stderr) = run_on_the_gpu(SMALL) {
+        assert!(stderr.contains("gpu backend"), "{stderr}");
+    }
 }
 
 #[test]
@@ -306,36 +315,9 @@ fn the_gpu_backend_refuses_what_it_lacks_by_name() {
 
 #[test]
 fn dfsph_runs_and_benches_on_the_gpu_backend() {
-    let dir = tempfile::tempdir().unwrap();
-    let scene = write(
-        dir.path(),
-        "dfsph.toml",
-        &format!("{SMALL}[solver]\npressure = \"dfsph\"\n"),
-    );
-    let out = dir.path().join("out");
-    let result = droplet()
-        .args([
-            "run",
-            scene.to_str().unwrap(),
-            "--backend",
-            "gpu",
-            "--steps",
-            "10",
-        ])
-        .args(["--every", "10", "--out", out.to_str().unwrap()])
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&result.stderr);
-    if !result.status.success() && no_gpu_adapter(&stderr) {
+    if run_on_the_gpu(&format!("{SMALL}[solver]\npressure = \"dfsph\"\n")).is_none() {
         return;
     }
-    assert!(result.status.success(), "{stderr}");
-    let positions = droplet::io::ply::read_positions(&out.join("frame_000001.ply")).unwrap();
-    assert_eq!(positions.len(), 1000);
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["status"], "completed");
-    assert_eq!(summary["particles_lost"], 0);
     // The bench reports the solves' iterations (the density solve runs at least its
     // min_iterations = 2 per step, the divergence solve at least 1).
     let bench = droplet()
