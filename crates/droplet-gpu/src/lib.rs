@@ -499,15 +499,7 @@ impl GpuBackend {
                 setup.velocities.len()
             )));
         }
-        let walls = setup
-            .boundary
-            .as_ref()
-            .map_or(WallModel::Planes, |b| b.walls);
-        let obstacles = setup
-            .boundary
-            .as_ref()
-            .is_some_and(|b| !b.solids.is_empty());
-        check_supported(&setup.params, walls, obstacles)?;
+        check_supported(&setup.params, setup.wall_model(), setup.has_obstacles())?;
         let n = u32::try_from(setup.len())
             .ok()
             .filter(|&n| n < u32::MAX / 2)
@@ -1484,34 +1476,25 @@ impl GpuBackend {
         let vec = |a: [f32; 4]| Vec3A::new(a[0], a[1], a[2]);
         if bad != u32::MAX {
             let k = bad as usize;
-            return Err(BlowUp {
-                step: self.step,
-                time: self.time,
-                particle: s.ids.get(k).copied().unwrap_or(0),
-                what: format!(
-                    "non-finite position {} or velocity {}",
-                    vec(s.x[k]),
-                    vec(s.v[k])
-                ),
-                cause: cause(false),
-            });
+            return Err(BlowUp::non_finite(
+                (self.step, self.time),
+                s.ids.get(k).copied().unwrap_or(0),
+                vec(s.x[k]),
+                vec(s.v[k]),
+                cause(false),
+            ));
         }
         let slot =
             s.v.iter()
                 .position(|&v| vec(v).length() * dt > h)
                 .unwrap_or(0);
-        let speed = vec(s.v[slot]).length();
-        Err(BlowUp {
-            step: self.step,
-            time: self.time,
-            particle: s.ids.get(slot).copied().unwrap_or(0),
-            what: format!(
-                "speed {speed:.3} m/s, moving {:.3e} m per step, more than the support radius \
-                 {h:.3e} m",
-                speed * dt
-            ),
-            cause: cause(true),
-        })
+        Err(BlowUp::runaway(
+            (self.step, self.time),
+            s.ids.get(slot).copied().unwrap_or(0),
+            vec(s.v[slot]).length(),
+            (dt, h),
+            cause(true),
+        ))
     }
 }
 

@@ -256,15 +256,12 @@ impl MpiBackend {
     /// every rank cuts the same slabs from the full particle set and keeps its own.
     /// MPI must be initialised (the front end holds the universe).
     pub fn new(setup: Setup, threads: Threads, options: MpiOptions) -> Result<Self, BuildError> {
-        let walls = setup
-            .boundary
-            .as_ref()
-            .map_or(WallModel::Planes, |b| b.walls);
-        let obstacles = setup
-            .boundary
-            .as_ref()
-            .is_some_and(|b| !b.solids.is_empty());
-        capabilities().check(NAME, &setup.params, walls, obstacles)?;
+        capabilities().check(
+            NAME,
+            &setup.params,
+            setup.wall_model(),
+            setup.has_obstacles(),
+        )?;
         let tolerance = options.balance_tolerance;
         if !(tolerance.is_finite() && tolerance > 0.0) {
             return Err(BuildError::InvalidSetup(format!(

@@ -84,6 +84,48 @@ pub struct BlowUp {
     pub cause: String,
 }
 
+impl BlowUp {
+    /// Particle `particle`'s new position `x` or velocity `v` is not finite (every
+    /// backend's wording).
+    pub fn non_finite(
+        (step, time): (u64, f64),
+        particle: u32,
+        x: glam::Vec3A,
+        v: glam::Vec3A,
+        cause: String,
+    ) -> Self {
+        Self {
+            step,
+            time,
+            particle,
+            what: format!("non-finite position {x} or velocity {v}"),
+            cause,
+        }
+    }
+
+    /// Particle `particle` moved at `speed` (m/s) farther in one step `dt` than the support
+    /// radius `h`: the neighbour search and the kernels can no longer follow it.
+    pub fn runaway(
+        (step, time): (u64, f64),
+        particle: u32,
+        speed: Real,
+        (dt, h): (Real, Real),
+        cause: String,
+    ) -> Self {
+        Self {
+            step,
+            time,
+            particle,
+            what: format!(
+                "speed {speed:.3} m/s, moving {:.3e} m per step, more than the support radius \
+                 {h:.3e} m",
+                speed * dt
+            ),
+            cause,
+        }
+    }
+}
+
 /// A snapshot of the particles, in id order, ready for writers and viewers.
 #[derive(Clone, Debug, Default)]
 pub struct Frame {

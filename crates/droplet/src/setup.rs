@@ -65,6 +65,18 @@ impl Setup {
         self
     }
 
+    /// How the box walls are modelled (reflecting planes without a boundary setup).
+    pub fn wall_model(&self) -> WallModel {
+        self.boundary
+            .as_ref()
+            .map_or(WallModel::Planes, |b| b.walls)
+    }
+
+    /// Whether the setup has obstacles (solids inside the box).
+    pub fn has_obstacles(&self) -> bool {
+        self.boundary.as_ref().is_some_and(|b| !b.solids.is_empty())
+    }
+
     /// Number of fluid particles.
     pub fn len(&self) -> usize {
         self.positions.len()

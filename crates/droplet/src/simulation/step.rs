@@ -129,29 +129,25 @@ impl Simulation {
         };
         let p = &self.particles;
         if bad != usize::MAX {
-            return Err(BlowUp {
-                step: self.step,
-                time: self.time,
-                particle: p.ids[bad],
-                what: format!("non-finite position {} or velocity {}", p.x[bad], p.v[bad]),
-                cause: cause(false),
-            });
+            return Err(BlowUp::non_finite(
+                (self.step, self.time),
+                p.ids[bad],
+                p.x[bad],
+                p.v[bad],
+                cause(false),
+            ));
         }
         if report.max_speed * dt > h {
             let slot = (p.v.iter().zip(&p.ids))
                 .position(|(v, id)| id & GHOST_ID_FLAG == 0 && v.length() * dt > h)
                 .unwrap_or(0);
-            return Err(BlowUp {
-                step: self.step,
-                time: self.time,
-                particle: p.ids[slot],
-                what: format!(
-                    "speed {:.3} m/s, moving {:.3e} m per step, more than the support radius {h:.3e} m",
-                    p.v[slot].length(),
-                    p.v[slot].length() * dt
-                ),
-                cause: cause(true),
-            });
+            return Err(BlowUp::runaway(
+                (self.step, self.time),
+                p.ids[slot],
+                p.v[slot].length(),
+                (dt, h),
+                cause(true),
+            ));
         }
         Ok(())
     }
