@@ -79,6 +79,7 @@ impl Rank {
         let options = droplet_mpi::MpiOptions {
             balance_tolerance: args.balance_tolerance,
             halo_scale: args.halo_scale,
+            solver_exchanges: !args.skip_solver_exchanges,
         };
         let backend = droplet_mpi::MpiBackend::new(
             setup,
@@ -141,9 +142,20 @@ pub fn run(
             args.backend.name()
         );
     }
-    let Some(universe) = droplet_mpi::mpi::initialize() else {
+    // The engine's thread pool makes the MPI calls of a step (DFSPH's exchanges within its
+    // solves), one at a time: MPI_THREAD_SERIALIZED.
+    use droplet_mpi::mpi::Threading;
+    let Some((universe, threading)) =
+        droplet_mpi::mpi::initialize_with_threading(Threading::Serialized)
+    else {
         anyhow::bail!("MPI could not be initialised (was it initialised already?)");
     };
+    if threading < Threading::Serialized {
+        anyhow::bail!(
+            "this MPI library provides thread support {threading:?}; the decomposed step \
+             needs Serialized (MPI calls from the engine's worker thread, one at a time)"
+        );
+    }
     let world = universe.world();
     let rank = Rank {
         rank: world.rank() as usize,

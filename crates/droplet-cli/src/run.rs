@@ -74,6 +74,12 @@ pub struct RunArgs {
     #[cfg(feature = "mpi")]
     #[arg(long, default_value_t = 1.0, hide = true)]
     pub halo_scale: f32,
+    /// Under mpirun: skip the exchanges within DFSPH's solves (the ghosts keep stale
+    /// pressures and predicted velocities). The results are wrong; for the test that shows
+    /// its tolerances catch that.
+    #[cfg(feature = "mpi")]
+    #[arg(long, hide = true)]
+    pub skip_solver_exchanges: bool,
 }
 
 /// Contents of `summary.json`.

@@ -25,12 +25,18 @@ use std::path::Path;
 use std::process::Command;
 
 /// 12 x 20 x 16 = 3840 particles at 0.025 m, a column twice as high as wide in a 1 m box;
-/// tall, so the slabs are cut along y.
+/// tall, so the slabs are cut along y. DFSPH steps at the fixed 0.4 ms (see
+/// [`Tolerance::of`]).
 fn column(solver: &str, surface_tension: f32) -> String {
+    let fixed = if solver == "dfsph" {
+        "adaptive_time_step = false\n"
+    } else {
+        ""
+    };
     format!(
         "version = 1\nname = \"mpi column\"\n[simulation]\nparticle_spacing = 0.025\n\
          time_step = 4e-4\n[material]\nviscosity = 2.0\nsurface_tension = {surface_tension}\n\
-         [solver]\npressure = \"{solver}\"\n[[fluid]]\nshape = \"box\"\n\
+         [solver]\npressure = \"{solver}\"\n{fixed}[[fluid]]\nshape = \"box\"\n\
          min = [-0.5, -0.5, -0.2]\nmax = [-0.2, 0.0, 0.2]\n"
     )
 }
@@ -164,6 +170,20 @@ impl Tolerance {
                 max_density: 2e-4,
                 positions: 2e-3,
             },
+            // DFSPH at a fixed 0.4 ms, measured: 1.1e-5, 1.2e-5, 4.3e-7, 3.7e-7, 6.0e-4;
+            // one process with the column moved by 1e-7 m (rounding of its coordinates):
+            // 1.5e-4, 2.6e-4, 8.9e-6, 5.5e-7, 1.0e-2 at step 300; and 2 ranks without the
+            // exchanges within the solves: 4.8e-2, 0.34, 1.4e-2, 6.6e-4, 0.95. With its
+            // adaptive step (3.4 ms here) the collapse turns chaotic within the 300 steps:
+            // 2 ranks and the moved column both differ from one process by 3.6-3.7
+            // spacings at step 300, so the comparison runs at a fixed step.
+            "dfsph" => Differences {
+                momentum: 1e-4,
+                center_of_mass: 1e-4,
+                mean_density: 1e-5,
+                max_density: 1e-4,
+                positions: 5e-3,
+            },
             // Measured: 6.2e-4, 1.3e-4, 9.9e-5, 1.2e-3, 1.2e-2.
             _ => Differences {
                 momentum: 5e-3,
@@ -261,24 +281,38 @@ fn wcsph_on_2_and_3_ranks_matches_one_process() {
     decomposed_matches_one_process("wcsph", 0.05);
 }
 
+/// DFSPH, whose solves exchange the ghosts' pressures in every iteration and reduce their
+/// errors over all ranks.
+#[test]
+fn dfsph_on_2_and_3_ranks_matches_one_process() {
+    decomposed_matches_one_process("dfsph", 0.0);
+}
+
 /// The tolerances catch a missing ghost layer: with no halo, or (muller2003) a halo of one
-/// support radius where the force pass needs two, the comparison fails.
+/// support radius where the force pass needs two, or (DFSPH) ghosts whose pressures are
+/// not refreshed within the solves, the comparison fails.
 #[test]
 fn a_missing_ghost_layer_fails_the_comparison() {
     // halo_width is 1.01 x 2 h for these: 0.495 of it is one support radius.
-    for (solver, scale) in [("muller2003", "0"), ("muller2003", "0.495"), ("wcsph", "0")] {
+    let cases: [(&str, &[&str]); 4] = [
+        ("muller2003", &["--halo-scale", "0"]),
+        ("muller2003", &["--halo-scale", "0.495"]),
+        ("wcsph", &["--halo-scale", "0"]),
+        ("dfsph", &["--skip-solver-exchanges"]),
+    ];
+    for (solver, extra) in cases {
         let dir = tempfile::tempdir().unwrap();
         let scene = write(dir.path(), "column.toml", &column(solver, 0.0));
         let reference = dir.path().join("one");
         run(&scene, &reference, 0, &[]);
         let out = dir.path().join("halo");
-        run(&scene, &out, 2, &["--halo-scale", scale]);
+        run(&scene, &out, 2, extra);
         let last = |d: &Path| read_frame(&d.join("frame_000003.ply"));
         let d = compare(&last(&reference), &last(&out));
-        eprintln!("{solver}, halo scale {scale}: {d:?}");
+        eprintln!("{solver}, {extra:?}: {d:?}");
         assert!(
             !Tolerance::of(solver).holds(&d),
-            "{solver}, halo scale {scale}: {d:?}"
+            "{solver}, {extra:?}: {d:?}"
         );
     }
 }

@@ -5,6 +5,7 @@ use droplet::backend::{
 };
 use droplet::boundary::WallModel;
 use droplet::container::CubeBox;
+use droplet::coupling::Coupling;
 use droplet::params::{GravityMode, Params};
 use droplet::report::{BlowUp, Frame, StageTimings, StepReport};
 use droplet::setup::Setup;
@@ -30,15 +31,20 @@ pub const NAME: &str = "mpi";
 pub const DEFAULT_BALANCE_TOLERANCE: f64 = 0.10;
 
 /// What the decomposition supports: the state-equation solvers (one neighbour exchange per
-/// step is enough for them), the fused colour field and akinci2013 (one more support radius
-/// of halo for its normals), plane walls, no obstacles. DFSPH needs an exchange per solver
-/// iteration, the conserving methods a global sum per body, zorilla2020 a classification
-/// and Monte Carlo samples around each particle, and boundary particles the rank's share of
-/// the walls: not done yet, refused by name.
+/// step is enough for them), DFSPH (the ghosts' pressures refreshed in every iteration of
+/// its solves and their predicted velocities before the density solve, through
+/// [`MpiCoupling`]), the fused colour field and akinci2013 (one more support radius of halo
+/// for its normals), plane walls, no obstacles. The conserving methods need a global sum
+/// per body, zorilla2020 a classification and Monte Carlo samples around each particle,
+/// and boundary particles the rank's share of the walls: not done yet, refused by name.
 pub fn capabilities() -> Capabilities {
     use SurfaceTensionMethod as S;
     Capabilities::new(
-        vec![PressureSolver::Muller2003, PressureSolver::Wcsph],
+        vec![
+            PressureSolver::Muller2003,
+            PressureSolver::Wcsph,
+            PressureSolver::Dfsph,
+        ],
         vec![S::Akinci2013, S::ColorField],
         vec![WallModel::Planes],
         false,
@@ -49,7 +55,12 @@ pub fn capabilities() -> Capabilities {
 /// The force on an owned particle reads its neighbours' densities (within $h$), whose
 /// density sums read their neighbours (another $h$): $2h$. akinci2013's curvature term
 /// reads the neighbours' colour-field normals, each a sum over *its* neighbours' densities:
-/// $3h$. A 1 % margin covers the f32 rounding of the coordinates along the axis.
+/// $3h$. A 1 % margin covers the f32 rounding of the coordinates along the axis. DFSPH
+/// needs no more: its solves chain neighbour passes once per iteration, but the coupling
+/// refreshes the ghosts' pressures before every pass that reads them, and their predicted
+/// velocities before the density solve; what remains is what its force pass reads (the
+/// neighbours' velocities after the divergence solve, right for every ghost within $h$ of
+/// the slab when the halo is $2h$, and their densities and normals, as above).
 pub fn halo_width(params: &Params) -> Real {
     let passes = if params.surface_tension > 0.0
         && params.surface_tension_method == SurfaceTensionMethod::Akinci2013
@@ -71,6 +82,11 @@ pub struct MpiOptions {
     /// cut miss neighbours and the results are wrong: only for the tests that show that
     /// their tolerances catch a missing ghost layer.
     pub halo_scale: Real,
+    /// Whether the ghosts' values are refreshed within the step (DFSPH's pressures in each
+    /// iteration, its predicted velocities). Default true; false leaves the ghosts with
+    /// stale values and the results wrong: only for the test that shows its tolerances
+    /// catch that.
+    pub solver_exchanges: bool,
 }
 
 impl Default for MpiOptions {
@@ -78,6 +94,7 @@ impl Default for MpiOptions {
         Self {
             balance_tolerance: DEFAULT_BALANCE_TOLERANCE,
             halo_scale: 1.0,
+            solver_exchanges: true,
         }
     }
 }
@@ -108,6 +125,10 @@ pub struct MpiStats {
     pub rebalance_seconds: f64,
 }
 
+/// Values per particle a solver may carry between steps (DFSPH's two warm-start pressures;
+/// [`Simulation::carried_width`]).
+const CARRIED: usize = 2;
+
 /// An owned particle between steps.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Owned {
@@ -117,10 +138,13 @@ struct Owned {
     density: Real,
     pressure: Real,
     surface_flag: u8,
+    /// What the pressure solver carries to the next step (zeros for the state equations).
+    carried: [Real; CARRIED],
 }
 
-/// f32 words per migrating (or gathered) particle: id bits, x, v, density, pressure, flag.
-const OWNED_WORDS: usize = 10;
+/// f32 words per migrating (or gathered) particle: id bits, x, v, density, pressure, flag,
+/// carried state.
+const OWNED_WORDS: usize = 10 + CARRIED;
 /// f32 words per ghost: id bits, x, v.
 const GHOST_WORDS: usize = 7;
 
@@ -130,6 +154,7 @@ impl Owned {
         out.extend_from_slice(&self.x.to_array());
         out.extend_from_slice(&self.v.to_array());
         out.extend_from_slice(&[self.density, self.pressure, self.surface_flag as f32]);
+        out.extend_from_slice(&self.carried);
     }
 
     fn read(w: &[f32]) -> Self {
@@ -140,7 +165,131 @@ impl Owned {
             density: w[7],
             pressure: w[8],
             surface_flag: w[9] as u8,
+            carried: [w[10], w[11]],
         }
+    }
+}
+
+/// Who sends which ghosts to whom in the current step (recorded by the ghost exchange).
+#[derive(Clone, Debug, Default)]
+struct GhostPlan {
+    /// Per rank, the ids of the owned particles sent to it as ghosts, in the order sent.
+    sent: Vec<Vec<u32>>,
+    /// The ghosts received (ids with [`GHOST_ID_FLAG`]), in arrival order: rank by rank,
+    /// each rank's in the order it sent them.
+    received: Vec<u32>,
+}
+
+/// The [`Coupling`] of a decomposed step: the exchanges within the engine's step (DFSPH's
+/// pressures and predicted velocities of the ghosts) follow the step's [`GhostPlan`],
+/// mapped onto the slots of the engine's sort; maxima and means are reduced over all
+/// ranks. It is called from the engine's thread pool, one call at a time (MPI is started
+/// with `MPI_THREAD_SERIALIZED`).
+pub struct MpiCoupling<'a> {
+    plan: &'a GhostPlan,
+    /// [`MpiOptions::solver_exchanges`].
+    exchanges: bool,
+    /// Per rank, the slots of the values to send it.
+    send_slots: Vec<Vec<u32>>,
+    /// The slots that take the received values, in arrival order.
+    recv_slots: Vec<u32>,
+    /// Per slot, whether this rank owns it.
+    owned: Vec<bool>,
+    /// Bytes sent in the exchanges (s) and the time spent in them and in the reductions.
+    bytes: u64,
+    seconds: f64,
+}
+
+impl<'a> MpiCoupling<'a> {
+    fn new(plan: &'a GhostPlan, exchanges: bool) -> Self {
+        Self {
+            plan,
+            exchanges,
+            send_slots: Vec::new(),
+            recv_slots: Vec::new(),
+            owned: Vec::new(),
+            bytes: 0,
+            seconds: 0.0,
+        }
+    }
+
+    /// Sends `width` words per slot of `words` to the ranks that hold the slots as ghosts
+    /// and writes what arrives into this rank's ghost slots.
+    fn refresh(&mut self, words: &mut [f32], width: usize) {
+        if !self.exchanges {
+            return;
+        }
+        let t0 = Instant::now();
+        let send: Vec<Vec<f32>> = (self.send_slots.iter())
+            .map(|slots| {
+                let mut out = Vec::with_capacity(width * slots.len());
+                for &k in slots {
+                    let k = k as usize * width;
+                    out.extend_from_slice(&words[k..k + width]);
+                }
+                out
+            })
+            .collect();
+        self.bytes += 4 * send.iter().map(Vec::len).sum::<usize>() as u64;
+        let received = exchange(&world(), &send);
+        for (&k, w) in self.recv_slots.iter().zip(received.chunks_exact(width)) {
+            let k = k as usize * width;
+            words[k..k + width].copy_from_slice(w);
+        }
+        self.seconds += t0.elapsed().as_secs_f64();
+    }
+}
+
+impl Coupling for MpiCoupling<'_> {
+    fn begin(&mut self, ids: &[u32]) {
+        let mut by_id: Vec<(u32, u32)> = (ids.iter().enumerate())
+            .map(|(slot, &id)| (id, slot as u32))
+            .collect();
+        by_id.sort_unstable();
+        let slot = |id: u32| {
+            let k = by_id
+                .binary_search_by_key(&id, |e| e.0)
+                .expect("every sent and received ghost is in the engine");
+            by_id[k].1
+        };
+        self.send_slots = (self.plan.sent.iter())
+            .map(|ids| ids.iter().map(|&id| slot(id)).collect())
+            .collect();
+        self.recv_slots = self.plan.received.iter().map(|&id| slot(id)).collect();
+        self.owned = ids.iter().map(|id| id & GHOST_ID_FLAG == 0).collect();
+    }
+
+    fn refresh_scalars(&mut self, values: &mut [Real]) {
+        self.refresh(values, 1);
+    }
+
+    fn refresh_vectors(&mut self, values: &mut [Vec3A]) {
+        let mut words: Vec<f32> = values.iter().flat_map(|v| v.to_array()).collect();
+        self.refresh(&mut words, 3);
+        for (v, w) in values.iter_mut().zip(words.chunks_exact(3)) {
+            *v = Vec3A::new(w[0], w[1], w[2]);
+        }
+    }
+
+    fn max(&mut self, values: [Real; 2]) -> [Real; 2] {
+        let t0 = Instant::now();
+        let mut global = [0.0 as Real; 2];
+        world().all_reduce_into(&values[..], &mut global[..], SystemOperation::max());
+        self.seconds += t0.elapsed().as_secs_f64();
+        global
+    }
+
+    fn mean(&mut self, n: usize, f: &(dyn Fn(usize) -> f64 + Sync)) -> f64 {
+        let t0 = Instant::now();
+        let mut local = [0.0f64; 2];
+        for i in (0..n).filter(|&i| self.owned[i]) {
+            local[0] += f(i);
+            local[1] += 1.0;
+        }
+        let mut global = [0.0f64; 2];
+        world().all_reduce_into(&local[..], &mut global[..], SystemOperation::sum());
+        self.seconds += t0.elapsed().as_secs_f64();
+        global[0] / global[1].max(1.0)
     }
 }
 
@@ -245,8 +394,8 @@ pub struct MpiBackend {
     halo: Real,
     options: MpiOptions,
     owned: Vec<Owned>,
-    /// Largest |a| of the last step over owned particles (the engine's, ghosts excluded).
-    max_acceleration: Real,
+    /// The ghosts of the current step.
+    plan: GhostPlan,
     last_report: StepReport,
     stats: Arc<Mutex<MpiStats>>,
 }
@@ -306,6 +455,7 @@ impl MpiBackend {
                 density: rest,
                 pressure: 0.0,
                 surface_flag: 0,
+                carried: [0.0; CARRIED],
             })
             .collect();
         let halo = options.halo_scale * halo_width(&setup.params);
@@ -326,7 +476,7 @@ impl MpiBackend {
             halo,
             options,
             owned,
-            max_acceleration: 0.0,
+            plan: GhostPlan::default(),
             last_report: StepReport::default(),
             stats: Arc::new(Mutex::new(stats)),
         };
@@ -415,18 +565,26 @@ impl MpiBackend {
     /// Receives the ghosts and loads owned + ghosts into the engine; returns the bytes sent.
     fn load_with_ghosts(&mut self, world: &SimpleCommunicator) -> Result<u64, BuildError> {
         let mut send = vec![Vec::new(); self.ranks];
+        let mut sent = vec![Vec::new(); self.ranks];
         for p in &self.owned {
             self.slabs.for_ghost_ranks(p.x, self.rank, self.halo, |r| {
                 let s: &mut Vec<f32> = &mut send[r];
                 s.push(f32::from_bits(p.id | GHOST_ID_FLAG));
                 s.extend_from_slice(&p.x.to_array());
                 s.extend_from_slice(&p.v.to_array());
+                sent[r].push(p.id);
             });
         }
         let bytes = 4 * send.iter().map(Vec::len).sum::<usize>() as u64;
         let received = exchange(world, &send);
         let ghosts = received.len() / GHOST_WORDS;
         let n = self.owned.len() + ghosts;
+        let width = self.cpu.simulation().carried_width();
+        let mut carried = Vec::with_capacity(width * n);
+        for p in &self.owned {
+            carried.extend_from_slice(&p.carried[..width]);
+        }
+        carried.resize(width * n, 0.0);
         let (mut ids, mut x, mut v) = (
             Vec::with_capacity(n),
             Vec::with_capacity(n),
@@ -442,7 +600,11 @@ impl MpiBackend {
             x.push(Vec3A::new(w[1], w[2], w[3]));
             v.push(Vec3A::new(w[4], w[5], w[6]));
         }
-        self.cpu.simulation_mut().replace_particles(ids, x, v)?;
+        self.plan = GhostPlan {
+            sent,
+            received: ids[self.owned.len()..].to_vec(),
+        };
+        (self.cpu.simulation_mut()).replace_particles(ids, x, v, carried)?;
         self.update_stats(|s| s.ghosts = ghosts);
         Ok(bytes)
     }
@@ -452,9 +614,12 @@ impl MpiBackend {
         let sim = self.cpu.simulation();
         let (ids, x, v) = (sim.ids(), sim.positions(), sim.velocities());
         let (rho, p, flags) = (sim.densities(), sim.pressures(), sim.surface_flags());
+        let (width, state) = (sim.carried_width(), sim.carried_state());
         self.owned.clear();
         for k in 0..ids.len() {
             if ids[k] & GHOST_ID_FLAG == 0 {
+                let mut carried = [0.0; CARRIED];
+                carried[..width].copy_from_slice(&state[k * width..(k + 1) * width]);
                 self.owned.push(Owned {
                     id: ids[k],
                     x: x[k],
@@ -462,10 +627,10 @@ impl MpiBackend {
                     density: rho[k],
                     pressure: p[k],
                     surface_flag: flags.get(k).copied().unwrap_or(0),
+                    carried,
                 });
             }
         }
-        self.max_acceleration = sim.max_acceleration();
         let owned = self.owned.len();
         self.update_stats(|s| s.owned = owned);
     }
@@ -530,8 +695,9 @@ impl MpiBackend {
             max_density_error: global_max[1],
             average_density_error: (global_sums[0] / self.total.max(1) as f64) as Real,
             time_step: local.time_step,
-            density_solve: None,
-            divergence_solve: None,
+            // The solves' errors are global (the coupling's means): the same on every rank.
+            density_solve: local.density_solve,
+            divergence_solve: local.divergence_solve,
             cfl_exceeded: local.time_step > cfl,
             cfl_time_step: cfl,
             boundary_corrections: global_sums[2] as usize,
@@ -585,27 +751,19 @@ impl Backend for MpiBackend {
         if let Some(bytes) = rebalanced {
             migration_bytes += bytes;
         }
-        let ghost_bytes = self
+        let mut ghost_bytes = self
             .load_with_ghosts(&world)
             .expect("owned particles come from the engine, finite");
-        // The adaptive step from global maxima over owned particles: the step one process
-        // would take.
-        let local_max = [
-            self.owned.iter().map(|p| p.v.length()).fold(0.0, Real::max),
-            self.max_acceleration,
-        ];
-        let mut global_max = [0.0 as Real; 2];
-        world.all_reduce_into(&local_max[..], &mut global_max[..], SystemOperation::max());
-        let exchange_seconds = t0.elapsed().as_secs_f64();
-        let time_step = self
-            .cpu
-            .params()
-            .adapted_time_step(global_max[0], global_max[1]);
-        self.cpu.simulation_mut().impose_time_step(time_step);
+        let mut exchange_seconds = t0.elapsed().as_secs_f64();
+        // The step on owned + ghosts; the coupling makes the adaptive time step's maxima
+        // and DFSPH's errors global and refreshes the ghosts within DFSPH's solves.
         let t1 = Instant::now();
-        let local = self.cpu.step();
+        let mut coupling = MpiCoupling::new(&self.plan, self.options.solver_exchanges);
+        let local = self.cpu.install(|sim| sim.step_coupled(&mut coupling));
+        ghost_bytes += coupling.bytes;
+        exchange_seconds += coupling.seconds;
+        let compute_seconds = t1.elapsed().as_secs_f64() - coupling.seconds;
         self.keep_owned();
-        let compute_seconds = t1.elapsed().as_secs_f64();
         let t2 = Instant::now();
         let report = self.reduce_report(&world, local);
         let wait_seconds = t2.elapsed().as_secs_f64();

@@ -22,6 +22,7 @@ pub mod backend;
 pub mod block;
 pub mod boundary;
 pub mod container;
+pub mod coupling;
 pub mod datasets;
 pub mod grid;
 pub mod io;

@@ -98,9 +98,6 @@ pub struct Simulation {
     boundary: Option<Box<BoundaryParticles>>,
     /// Largest |a| of the last step (for the adaptive time step).
     max_acceleration: Real,
-    /// A time step imposed from outside ([`Simulation::impose_time_step`]) instead of the
-    /// adaptive one.
-    imposed_time_step: Option<Real>,
 }
 
 impl Simulation {
@@ -166,7 +163,6 @@ impl Simulation {
             surface: ChosenSurfaceMethod::new(params.surface_tension_method),
             boundary: None,
             max_acceleration: 0.0,
-            imposed_time_step: None,
         };
         // Densities and pressures of the initial state, so frame 0 carries real values.
         sim.sort_particles();
@@ -311,28 +307,34 @@ impl Simulation {
     /// [`GHOST_ID_FLAG`]). Ids must be distinct; those without the flag are what
     /// [`Simulation::frame`] writes, when they are below the new count. Densities and
     /// pressures are the rest state until the next step or
-    /// [`Simulation::recompute_densities`]. Refused without a change for the pressure solvers
-    /// that keep per-particle state between steps (DFSPH's warm-start pressures), for arrays
-    /// of different lengths and for non-finite values.
+    /// [`Simulation::recompute_densities`]. `carried` is what the pressure solver carries
+    /// from one step to the next ([`Simulation::carried_state`]: DFSPH's warm-start
+    /// pressures), [`Simulation::carried_width`] values per particle in the order of `ids`
+    /// (empty for the state-equation solvers). Refused without a change for arrays of
+    /// different lengths and for non-finite values.
     pub fn replace_particles(
         &mut self,
         ids: Vec<u32>,
         positions: Vec<Vec3A>,
         velocities: Vec<Vec3A>,
+        carried: Vec<Real>,
     ) -> Result<(), BuildError> {
-        if self.params.pressure_solver == crate::solver::PressureSolver::Dfsph {
-            return Err(BuildError::InvalidSetup(
-                "replacing the particle set of a dfsph simulation would lose its warm-start \
-                 pressures"
-                    .into(),
-            ));
-        }
         if ids.len() != positions.len() || ids.len() != velocities.len() {
             return Err(BuildError::InvalidSetup(format!(
                 "{} ids, {} positions and {} velocities",
                 ids.len(),
                 positions.len(),
                 velocities.len()
+            )));
+        }
+        let width = self.carried_width();
+        if carried.len() != width * ids.len() {
+            return Err(BuildError::InvalidSetup(format!(
+                "the {} solver carries {width} values per particle between steps: {} given \
+                 for {} particles",
+                format!("{:?}", self.params.pressure_solver).to_lowercase(),
+                carried.len(),
+                ids.len()
             )));
         }
         let bad = |values: &[Vec3A]| values.iter().position(|v| !v.is_finite());
@@ -344,6 +346,10 @@ impl Simulation {
                 )));
             }
         }
+        if self.solver.solver != self.params.pressure_solver {
+            self.solver = ChosenSolver::new(self.params.pressure_solver);
+        }
+        self.solver.step.set_carried(&carried);
         let n = ids.len();
         let (rho_0, m) = (self.params.rest_density, self.params.particle_mass);
         let p = &mut self.particles;
@@ -371,12 +377,23 @@ impl Simulation {
         self.compute_densities();
     }
 
-    /// Imposes the time step (s) of the following steps instead of the adaptive one (a
-    /// decomposed run chooses one step for all its processes from global maxima with
-    /// [`Params::adapted_time_step`]); `None` goes back to `params`. The value is written
-    /// to `params.time_step` at the point of the step where the adaptive step would be.
-    pub fn impose_time_step(&mut self, time_step: Option<Real>) {
-        self.imposed_time_step = time_step;
+    /// Values per particle that the pressure solver carries from one step to the next
+    /// (DFSPH: its two warm-start pressures; the state-equation solvers: none).
+    pub fn carried_width(&self) -> usize {
+        ChosenSolver::carried_width(self.params.pressure_solver)
+    }
+
+    /// What the pressure solver carries from one step to the next, slot order,
+    /// [`Simulation::carried_width`] values per slot (for [`Simulation::replace_particles`]);
+    /// zeros (a cold start) for a solver chosen since the last step.
+    pub fn carried_state(&self) -> Vec<Real> {
+        let mut out = Vec::new();
+        if self.solver.solver == self.params.pressure_solver {
+            self.solver.step.carried(self.len(), &mut out);
+        } else {
+            out.resize(self.carried_width() * self.len(), 0.0);
+        }
+        out
     }
 
     /// Largest acceleration |a| of the last step over the particles that are not ghosts
@@ -534,16 +551,27 @@ impl Simulation {
     /// (pressure, viscosity, surface tension, gravity); symplectic Euler (v, then x), box
     /// walls, health checks.
     pub fn step(&mut self) -> Result<StepReport, BlowUp> {
+        self.step_coupled(&mut crate::coupling::Alone)
+    }
+
+    /// [`Simulation::step`] as one process of a decomposed run: `coupling` supplies the
+    /// ghosts' values within the step and the global reductions ([`crate::coupling`]).
+    /// With [`crate::coupling::Alone`] it is [`Simulation::step`].
+    pub fn step_coupled(
+        &mut self,
+        coupling: &mut dyn crate::coupling::Coupling,
+    ) -> Result<StepReport, BlowUp> {
         if self.solver.solver != self.params.pressure_solver {
             self.solver = ChosenSolver::new(self.params.pressure_solver);
         }
         let t0 = Instant::now();
         self.sort_particles();
         self.timings.grid_and_sort += t0.elapsed().as_secs_f64();
+        coupling.begin(&self.particles.ids);
         // The sub-step borrows the simulation, so it is moved out while it runs (a
         // state-equation step, which holds nothing and allocates nothing, stands in).
         let mut solver = std::mem::replace(&mut self.solver.step, substep::placeholder());
-        let result = solver.advance(self);
+        let result = solver.advance(self, coupling);
         self.solver.step = solver;
         result
     }
@@ -685,7 +713,8 @@ mod tests {
             all_x.push(0.7 * x[k] + Vec3A::new(0.3, 0.0, 0.0));
             all_v.push(Vec3A::new(5.0, 0.0, 0.0));
         }
-        sim.replace_particles(all_ids, all_x, all_v).unwrap();
+        sim.replace_particles(all_ids, all_x, all_v, Vec::new())
+            .unwrap();
     }
 
     /// Ghosts are stepped but left out of the report and of the next adaptive step's
@@ -716,25 +745,72 @@ mod tests {
         assert!(unflagged.max_acceleration() > 10.0 * alone.max_acceleration().max(1e-3));
     }
 
-    /// An imposed step replaces the adaptive one; replacing the particles is refused for
-    /// DFSPH (its warm-start pressures would not follow) and for mismatched arrays.
+    /// The adaptive step bounds the speeds and accelerations that the coupling reports for
+    /// all processes, not only this one's.
     #[test]
-    fn imposed_time_step_and_refused_replacements() {
-        let mut sim = block();
-        sim.params.adaptive_time_step = Some(Default::default());
-        sim.impose_time_step(Some(1.25e-4));
-        assert_eq!(sim.step().unwrap().time_step, 1.25e-4);
-        sim.impose_time_step(None);
-        assert_ne!(sim.step().unwrap().time_step, 1.25e-4);
-        let (ids, x) = (sim.ids().to_vec(), sim.positions().to_vec());
-        let e = sim
-            .replace_particles(ids.clone(), x.clone(), vec![Vec3A::ZERO; 3])
+    fn the_couplings_maxima_set_the_adaptive_time_step() {
+        struct FastElsewhere;
+        impl crate::coupling::Coupling for FastElsewhere {
+            fn max(&mut self, [v, a]: [Real; 2]) -> [Real; 2] {
+                [v.max(8.0), a]
+            }
+        }
+        let mut alone = block();
+        alone.params.adaptive_time_step = Some(Default::default());
+        let mut coupled = alone.clone();
+        let dt_alone = alone.step().unwrap().time_step;
+        let dt_coupled = coupled.step_coupled(&mut FastElsewhere).unwrap().time_step;
+        let cfl = coupled.params.cfl_time_step(8.0);
+        assert!(
+            dt_coupled <= cfl && dt_coupled < dt_alone,
+            "{dt_coupled} {dt_alone} {cfl}"
+        );
+    }
+
+    /// Replacing a DFSPH simulation's particles by themselves, with the solver's carried
+    /// state, steps on to the same bits; without that state (a cold start) the solves take
+    /// other iterations. Mismatched arrays are refused.
+    #[test]
+    fn replaced_particles_carry_the_solvers_state() {
+        let mut a = crate::test_support::prepared(
+            "version = 1\n[simulation]\nparticle_spacing = 0.02\ntime_step = 5e-4\n\
+             [solver]\npressure = \"dfsph\"\n[[fluid]]\nshape = \"box\"\n\
+             min = [-0.1, -0.25, -0.1]\nmax = [0.1, -0.05, 0.1]\n",
+        );
+        for _ in 0..5 {
+            a.step().unwrap();
+        }
+        assert_eq!(a.carried_width(), 2);
+        let replaced = |sim: &Simulation, carried: Vec<Real>| {
+            let mut b = sim.clone();
+            let (ids, x, v) = (
+                sim.ids().to_vec(),
+                sim.positions().to_vec(),
+                sim.velocities(),
+            );
+            b.replace_particles(ids, x, v.to_vec(), carried).unwrap();
+            b
+        };
+        let state = a.carried_state();
+        assert!(state.iter().any(|&q| q > 0.0));
+        let mut b = replaced(&a, state.clone());
+        let mut cold = replaced(&a, vec![0.0; state.len()]);
+        let (ra, rb, rc) = (a.step().unwrap(), b.step().unwrap(), cold.step().unwrap());
+        assert_eq!(ra, rb);
+        assert_eq!(a.positions(), b.positions());
+        assert_ne!(ra.density_solve, rc.density_solve);
+        assert_ne!(a.pressures(), cold.pressures());
+        let (ids, x) = (a.ids().to_vec(), a.positions().to_vec());
+        let v = vec![Vec3A::ZERO; x.len()];
+        let e = a
+            .replace_particles(ids.clone(), x.clone(), vec![Vec3A::ZERO; 3], state.clone())
             .unwrap_err();
         assert!(e.to_string().contains("velocities"), "{e}");
-        sim.params.pressure_solver = crate::solver::PressureSolver::Dfsph;
-        let v = vec![Vec3A::ZERO; x.len()];
-        let e = sim.replace_particles(ids, x, v).unwrap_err();
-        assert!(e.to_string().contains("dfsph"), "{e}");
+        let e = a.replace_particles(ids, x, v, Vec::new()).unwrap_err();
+        assert!(
+            e.to_string().contains("dfsph solver carries 2 values"),
+            "{e}"
+        );
     }
 
     /// A wrong count or a non-finite value is refused, and nothing changes.

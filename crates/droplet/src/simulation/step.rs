@@ -4,6 +4,7 @@
 use super::{BlowUp, GHOST_ID_FLAG, Simulation, StepReport};
 use crate::Real;
 use crate::container::BoxFrame;
+use crate::coupling::Coupling;
 use crate::neighbours::CHUNK;
 use crate::solver::{SolveReport, dfsph};
 use rayon::prelude::*;
@@ -16,23 +17,31 @@ impl Simulation {
     /// `speed_within_step` (DFSPH's sub-step, after its force pass) it bounds the speed the
     /// step will reach, $|v + \Delta t\,a|$ with this step's non-pressure $a$ and the last
     /// step's $\Delta t$ (as BK17's implementation in SPlisHSPlasH does): a falling or
-    /// impacting particle's speed grows within the step.
-    pub(super) fn adapt_time_step(&mut self, speed_within_step: bool) {
-        if let Some(time_step) = self.imposed_time_step {
-            self.params.time_step = time_step;
-        } else if self.params.adaptive_time_step.is_some() {
+    /// impacting particle's speed grows within the step. Both maxima are over the owned
+    /// particles of every process (`coupling`), so a decomposed run takes the step one
+    /// process would.
+    pub(super) fn adapt_time_step(&mut self, speed_within_step: bool, coupling: &mut dyn Coupling) {
+        if self.params.adaptive_time_step.is_some() {
             let p = &self.particles;
             let dt = if speed_within_step {
                 self.params.time_step
             } else {
                 0.0
             };
-            let v_max = (&p.v, &p.acceleration)
+            // Over the particles this process owns (no ghost), then over all processes.
+            let v_max = (&p.v, &p.acceleration, &p.ids)
                 .into_par_iter()
                 .with_min_len(4 * CHUNK)
-                .map(|(v, a)| (*v + dt * *a).length())
+                .map(|(v, a, id)| {
+                    if id & GHOST_ID_FLAG == 0 {
+                        (*v + dt * *a).length()
+                    } else {
+                        0.0
+                    }
+                })
                 .reduce(|| 0.0, Real::max);
-            if let Some(a) = self.params.adapted_time_step(v_max, self.max_acceleration) {
+            let [v_max, a_max] = coupling.max([v_max, self.max_acceleration]);
+            if let Some(a) = self.params.adapted_time_step(v_max, a_max) {
                 self.params.time_step = a;
             }
         }

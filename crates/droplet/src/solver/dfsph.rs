@@ -46,6 +46,7 @@
 use super::{IterativeParams, SolveReport};
 use crate::Real;
 use crate::container::BoxFrame;
+use crate::coupling::Coupling;
 use crate::kernel::CubicSpline;
 use crate::neighbours::{CHUNK as LIST_CHUNK, NeighbourLists};
 use glam::Vec3A;
@@ -347,6 +348,10 @@ pub const MIN_DIVERGENCE_NEIGHBOURS: usize = 20;
 /// [`warm_start`]) and the pressure on exit;
 /// `v` gets $\Delta t\,a(q)$. Each iteration's error is the average predicted
 /// compression, $\max(\mathrm{excess}_i + (Aq)_i, 0) / \rho_0$.
+///
+/// In a decomposed run (`coupling`) the ghosts' pressures are their owners' before each
+/// pass that reads the neighbours' pressures, and the error is averaged over every
+/// process's particles, so that all processes iterate alike.
 #[allow(clippy::too_many_arguments)]
 fn jacobi_solve(
     input: &DfsphInput,
@@ -360,6 +365,7 @@ fn jacobi_solve(
     residual: &mut [Real],
     v: &mut [Vec3A],
     resolved: &(impl Fn(usize) -> bool + Sync),
+    coupling: &mut dyn Coupling,
 ) -> SolveReport {
     let n = input.x.len();
     let rho_0 = input.rest_density;
@@ -367,6 +373,7 @@ fn jacobi_solve(
     let dt2 = dt * dt;
     warm_start(excess, q, resolved);
     loop {
+        coupling.refresh_scalars(q);
         pressure_accelerations(input, gradients, grad_sum, q, accel);
         let a: &[Vec3A] = accel;
         (&mut q[..], &mut residual[..])
@@ -384,7 +391,7 @@ fn jacobi_solve(
                 *q_i = (*q_i + JACOBI_RELAXATION * predicted * alpha[i] / dt2).max(0.0);
             });
         let res: &[Real] = residual;
-        let error = deterministic_mean(n, |i| res[i] as f64) as Real;
+        let error = coupling.mean(n, &|i| res[i] as f64) as Real;
         report.error = error;
         report.converged = error <= tolerance;
         report.iterations += 1;
@@ -394,6 +401,7 @@ fn jacobi_solve(
             break;
         }
     }
+    coupling.refresh_scalars(q);
     pressure_accelerations(input, gradients, grad_sum, q, accel);
     v.par_iter_mut()
         .zip(accel.par_iter())
@@ -446,6 +454,7 @@ pub fn divergence_solve(
     dt: Real,
     v: &mut [Vec3A],
     scratch: &mut DfsphScratch,
+    coupling: &mut dyn Coupling,
 ) -> SolveReport {
     set_excess(
         input,
@@ -459,7 +468,7 @@ pub fn divergence_solve(
         input.neighbours.of(i).len() + input.neighbours.boundary_of(i).len()
             >= MIN_DIVERGENCE_NEIGHBOURS
     };
-    solve(input, dt, limits, scratch, Some(v), &resolved)
+    solve(input, dt, limits, scratch, (Some(v), coupling), &resolved)
 }
 
 /// Constant-density solve (BK17 algorithm 3) on the predicted velocities `v_star`:
@@ -471,6 +480,7 @@ pub fn density_solve(
     params: &IterativeParams,
     dt: Real,
     scratch: &mut DfsphScratch,
+    coupling: &mut dyn Coupling,
 ) -> SolveReport {
     set_excess(
         input,
@@ -484,7 +494,7 @@ pub fn density_solve(
         params.min_iterations,
         params.max_iterations,
     );
-    solve(input, dt, limits, scratch, None, &|_| true)
+    solve(input, dt, limits, scratch, (None, coupling), &|_| true)
 }
 
 /// Runs [`jacobi_solve`] on the scratch's excess: the divergence solve's pressure and
@@ -494,7 +504,7 @@ fn solve(
     dt: Real,
     limits: (Real, u32, u32),
     scratch: &mut DfsphScratch,
-    v: Option<&mut [Vec3A]>,
+    (v, coupling): (Option<&mut [Vec3A]>, &mut dyn Coupling),
     resolved: &(impl Fn(usize) -> bool + Sync),
 ) -> SolveReport {
     let DfsphScratch {
@@ -524,12 +534,14 @@ fn solve(
         residual,
         v,
         resolved,
+        coupling,
     )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::coupling::Alone;
     use crate::kernel::lattice_mass;
     use crate::scene::Scene;
 
@@ -642,7 +654,7 @@ mod tests {
         let before = deterministic_mean(n, |i| {
             ((input.density[i] - input.rest_density).max(0.0) / input.rest_density) as f64
         });
-        let report = density_solve(&input, &params, dt, &mut scratch);
+        let report = density_solve(&input, &params, dt, &mut scratch, &mut Alone);
         assert!(report.converged, "{report:?}");
         // The predicted densities, by brute force, meet the tolerance on average.
         let predicted = |i: usize| -> f64 {
@@ -723,7 +735,7 @@ mod tests {
         let before: Vec3A = v.iter().copied().sum();
         let params = IterativeParams::default();
         let dt = sim.params.time_step;
-        let report = divergence_solve(&input, &params, dt, &mut v, &mut scratch);
+        let report = divergence_solve(&input, &params, dt, &mut v, &mut scratch, &mut Alone);
         assert!(report.converged, "{report:?}");
         let included: Vec<usize> = (0..n)
             .filter(|&i| input.neighbours.of(i).len() >= MIN_DIVERGENCE_NEIGHBOURS)
@@ -768,10 +780,10 @@ mod tests {
         let params = IterativeParams::default();
         let dt = sim.params.time_step;
         scratch.v_star = vec![Vec3A::ZERO; n];
-        let cold = density_solve(&input, &params, dt, &mut scratch);
+        let cold = density_solve(&input, &params, dt, &mut scratch, &mut Alone);
         assert!(scratch.pressure_rho2.iter().any(|&q| q > 0.0));
         scratch.v_star = vec![Vec3A::ZERO; n];
-        let warm = density_solve(&input, &params, dt, &mut scratch);
+        let warm = density_solve(&input, &params, dt, &mut scratch, &mut Alone);
         eprintln!(
             "density solve: {} iterations cold, {} warm",
             cold.iterations, warm.iterations

@@ -6,6 +6,7 @@
 
 use super::{Stage, SubStep};
 use crate::Real;
+use crate::coupling::Coupling;
 use crate::kernel::CubicSpline;
 use crate::neighbours::{CHUNK, NeighbourLists};
 use crate::simulation::{BlowUp, Simulation, StepReport};
@@ -19,13 +20,21 @@ pub(in crate::simulation) struct Dfsph {
     scratch: DfsphScratch,
 }
 
+/// Values per particle carried between steps: the warm-start pressures of the density and
+/// the divergence solve.
+pub(super) const CARRIED_WIDTH: usize = 2;
+
 impl SubStep for Dfsph {
-    fn advance(&mut self, sim: &mut Simulation) -> Result<StepReport, BlowUp> {
+    fn advance(
+        &mut self,
+        sim: &mut Simulation,
+        coupling: &mut dyn Coupling,
+    ) -> Result<StepReport, BlowUp> {
         sim.timed(Stage::Density, Simulation::compute_densities);
         // The divergence solve runs on the last step's time step.
         let divergence_dt = sim.params.time_step;
         let divergence = sim.timed(Stage::PressureSolve, |s| {
-            solve_divergence(s, &mut self.scratch)
+            solve_divergence(s, &mut self.scratch, coupling)
         });
         sim.timed(Stage::SurfaceTension, Simulation::compute_surface_forces);
         sim.timed(Stage::Forces, Simulation::compute_accelerations);
@@ -33,9 +42,9 @@ impl SubStep for Dfsph {
         // acceleration (as SPlisHSPlasH orders it). Before, this ran ahead of the force
         // pass, where the acceleration array held the counting sort's scratch (the last
         // step's velocities in the old order), so the bound read |v + dt v_old|.
-        sim.timed(Stage::Integration, |s| s.adapt_time_step(true));
+        sim.timed(Stage::Integration, |s| s.adapt_time_step(true, coupling));
         let density = sim.timed(Stage::PressureSolve, |s| {
-            solve_density(s, &mut self.scratch, divergence_dt)
+            solve_density(s, &mut self.scratch, divergence_dt, coupling)
         });
         sim.timed(Stage::Integration, |s| {
             s.integrate(Some(density), Some(divergence))
@@ -44,6 +53,24 @@ impl SubStep for Dfsph {
 
     fn reorder(&mut self, perm: &[u32], scratch: &mut Vec<Real>) {
         self.scratch.reorder(perm, scratch);
+    }
+
+    fn carried(&self, n: usize, out: &mut Vec<Real>) {
+        let (q, q_v) = (&self.scratch.pressure_rho2, &self.scratch.pressure_rho2_v);
+        for i in 0..n {
+            out.push(q.get(i).copied().unwrap_or(0.0));
+            out.push(q_v.get(i).copied().unwrap_or(0.0));
+        }
+    }
+
+    fn set_carried(&mut self, values: &[Real]) {
+        let s = &mut self.scratch;
+        s.pressure_rho2.clear();
+        s.pressure_rho2_v.clear();
+        for pair in values.chunks_exact(CARRIED_WIDTH) {
+            s.pressure_rho2.push(pair[0]);
+            s.pressure_rho2_v.push(pair[1]);
+        }
     }
 
     fn heap_bytes(&self) -> usize {
@@ -70,12 +97,17 @@ fn input(sim: &Simulation) -> DfsphInput<'_> {
 }
 
 /// The factors $\alpha_i$ and the divergence solve on the current velocities.
-fn solve_divergence(sim: &mut Simulation, scratch: &mut DfsphScratch) -> SolveReport {
+fn solve_divergence(
+    sim: &mut Simulation,
+    scratch: &mut DfsphScratch,
+    coupling: &mut dyn Coupling,
+) -> SolveReport {
     let mut v = std::mem::take(&mut sim.particles.v);
     let input = input(sim);
     dfsph::compute_alpha(&input, scratch);
     let dt = sim.params.time_step;
-    let report = dfsph::divergence_solve(&input, &sim.params.iterative, dt, &mut v, scratch);
+    let params = &sim.params.iterative;
+    let report = dfsph::divergence_solve(&input, params, dt, &mut v, scratch, coupling);
     sim.particles.v = v;
     report
 }
@@ -88,11 +120,13 @@ fn solve_divergence(sim: &mut Simulation, scratch: &mut DfsphScratch) -> SolveRe
 /// linear in $q$, so this is the one pressure whose acceleration is the step's whole
 /// pressure acceleration. (In a resting column the divergence solve's share is small: the
 /// fitted interior slope of one frame moved from 0.9721 to 0.9720 $\rho_0 g$ with it; it
-/// counts where that solve carries load, at impacts.)
+/// counts where that solve carries load, at impacts.) A ghost's $v^*$ is its owner's
+/// (`coupling`): its own force pass misses the neighbours beyond the halo.
 fn solve_density(
     sim: &mut Simulation,
     scratch: &mut DfsphScratch,
     divergence_dt: Real,
+    coupling: &mut dyn Coupling,
 ) -> SolveReport {
     let dt = sim.params.time_step;
     let divergence_share = divergence_dt / dt;
@@ -103,7 +137,9 @@ fn solve_density(
             .v_star
             .extend(p.v.iter().zip(&p.acceleration).map(|(v, a)| *v + dt * *a));
     }
-    let report = dfsph::density_solve(&input(sim), &sim.params.iterative, dt, scratch);
+    coupling.refresh_vectors(&mut scratch.v_star);
+    let params = &sim.params.iterative;
+    let report = dfsph::density_solve(&input(sim), params, dt, scratch, coupling);
     let p = &mut sim.particles;
     (&mut p.acceleration, &mut p.pressure, &p.v, &p.density)
         .into_par_iter()

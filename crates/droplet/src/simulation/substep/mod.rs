@@ -11,6 +11,7 @@
 
 use super::{BlowUp, Simulation, StageTimings, StepReport};
 use crate::Real;
+use crate::coupling::Coupling;
 use crate::solver::PressureSolver;
 use std::time::Instant;
 
@@ -20,12 +21,25 @@ mod state_equation;
 /// A pressure solver's sub-step (see the module docs).
 pub(super) trait SubStep: Send + Sync + std::fmt::Debug {
     /// Advances `sim`, whose particles are sorted and whose neighbourhood is built, to the
-    /// end of the step.
-    fn advance(&mut self, sim: &mut Simulation) -> Result<StepReport, BlowUp>;
+    /// end of the step; `coupling` ties the step to the other processes of a decomposed
+    /// run ([`crate::coupling`]).
+    fn advance(
+        &mut self,
+        sim: &mut Simulation,
+        coupling: &mut dyn Coupling,
+    ) -> Result<StepReport, BlowUp>;
 
     /// Reorders per-particle state the solver keeps between steps (`perm[new] = old`);
     /// `scratch` is free memory.
     fn reorder(&mut self, _perm: &[u32], _scratch: &mut Vec<Real>) {}
+
+    /// Appends the per-particle state kept between steps for slots `0..n`,
+    /// [`ChosenSolver::carried_width`] values per slot (none by default).
+    fn carried(&self, _n: usize, _out: &mut Vec<Real>) {}
+
+    /// Replaces the per-particle state kept between steps (the layout of
+    /// [`SubStep::carried`]) for a new particle set.
+    fn set_carried(&mut self, _values: &[Real]) {}
 
     /// Heap memory held between steps (bytes).
     fn heap_bytes(&self) -> usize {
@@ -60,6 +74,15 @@ impl ChosenSolver {
             PressureSolver::Dfsph => Box::<dfsph::Dfsph>::default(),
         };
         Self { solver, step }
+    }
+
+    /// Values per particle that `solver`'s sub-step carries between steps
+    /// ([`SubStep::carried`]).
+    pub fn carried_width(solver: PressureSolver) -> usize {
+        match solver {
+            PressureSolver::Muller2003 | PressureSolver::Wcsph => 0,
+            PressureSolver::Dfsph => dfsph::CARRIED_WIDTH,
+        }
     }
 }
 

@@ -4,6 +4,7 @@
 //! symplectic Euler.
 
 use super::{Stage, SubStep};
+use crate::coupling::Coupling;
 use crate::simulation::{BlowUp, Simulation, StepReport};
 
 /// See the module docs.
@@ -11,9 +12,13 @@ use crate::simulation::{BlowUp, Simulation, StepReport};
 pub(in crate::simulation) struct StateEquation;
 
 impl SubStep for StateEquation {
-    fn advance(&mut self, sim: &mut Simulation) -> Result<StepReport, BlowUp> {
+    fn advance(
+        &mut self,
+        sim: &mut Simulation,
+        coupling: &mut dyn Coupling,
+    ) -> Result<StepReport, BlowUp> {
         sim.timed(Stage::Density, Simulation::compute_densities);
-        sim.timed(Stage::Integration, |s| s.adapt_time_step(false));
+        sim.timed(Stage::Integration, |s| s.adapt_time_step(false, coupling));
         sim.timed(Stage::SurfaceTension, Simulation::compute_surface_forces);
         sim.timed(Stage::Forces, Simulation::compute_accelerations);
         sim.timed(Stage::Integration, |s| s.integrate(None, None))

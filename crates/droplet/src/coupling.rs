@@ -1,0 +1,55 @@
+//! What ties one process's step to the others' when a scene is split across processes
+//! (issue 18's domain decomposition). The engine steps its *owned* particles together with
+//! *ghosts*, copies of particles that other processes own
+//! ([`crate::simulation::GHOST_ID_FLAG`]). A state-equation step needs the ghosts only at
+//! its start; DFSPH's solves need more within the step: every Jacobi iteration reads the
+//! neighbours' pressures of that iteration, the constant-density solve reads the
+//! neighbours' predicted velocities, and the solves stop on an error averaged over all
+//! particles. The engine calls a [`Coupling`] at exactly those points. One process uses
+//! [`Alone`], which does nothing and averages as the engine always has; a decomposed run
+//! passes its own to [`crate::Simulation::step_coupled`].
+//!
+//! Every method is collective for a decomposed run: every process reaches the same calls
+//! in the same order, because the control flow between them depends only on values that
+//! the coupling made global (the time step, the solves' errors).
+
+use crate::Real;
+use crate::solver::dfsph::deterministic_mean;
+use glam::Vec3A;
+
+/// See the module docs. The defaults are those of one process.
+pub trait Coupling: Send {
+    /// The step's slots (after its counting sort), by id: the slot order of every array
+    /// passed to the methods below until the next step.
+    fn begin(&mut self, ids: &[u32]) {
+        let _ = ids;
+    }
+
+    /// Overwrites the ghosts' entries of `values` (one per slot) with their owners'.
+    fn refresh_scalars(&mut self, values: &mut [Real]) {
+        let _ = values;
+    }
+
+    /// Overwrites the ghosts' entries of `values` (one per slot) with their owners'.
+    fn refresh_vectors(&mut self, values: &mut [Vec3A]) {
+        let _ = values;
+    }
+
+    /// The element-wise maxima of `values` over all processes (each process passes its
+    /// maxima over the particles it owns).
+    fn max(&mut self, values: [Real; 2]) -> [Real; 2] {
+        values
+    }
+
+    /// The mean of `f(slot)` over the particles of all processes, ghosts left out. One
+    /// process: [`deterministic_mean`] over `0..n` (independent of the thread count).
+    fn mean(&mut self, n: usize, f: &(dyn Fn(usize) -> f64 + Sync)) -> f64 {
+        deterministic_mean(n, f)
+    }
+}
+
+/// One process: nothing to exchange (see [`Coupling`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Alone;
+
+impl Coupling for Alone {}
