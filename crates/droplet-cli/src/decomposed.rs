@@ -1,5 +1,5 @@
 //! `droplet run` under mpirun (feature `mpi`): this process is one rank of a run whose
-//! scene is split into slabs ([`droplet_mpi::MpiBackend`]); rank 0 writes the frames and
+//! scene is split into slabs or RCB boxes ([`droplet_mpi::MpiBackend`]); rank 0 writes the frames and
 //! summary.json, with the per-rank figures of [`MpiSummary`]. docs/mpi.md.
 
 use serde::Serialize;
@@ -8,9 +8,15 @@ use serde::Serialize;
 /// rank by rank, averaged over the steps where it says "per step".
 #[derive(Serialize, Debug, Clone, Default)]
 pub struct MpiSummary {
-    /// Axis of the slabs at the end (0, 1, 2 for x, y, z).
-    pub axis: usize,
-    /// Halo width (m): ghosts come from this far beyond a rank's slab.
+    /// "slabs" or "rcb" (`--decomposition`; `auto` says which it chose).
+    pub decomposition: &'static str,
+    /// Axis of the slabs at the end (0, 1, 2 for x, y, z); null for RCB.
+    pub axis: Option<usize>,
+    /// RCB's boxes at the end, rank by rank, as `[lo, hi]` corners (m), clipped to the
+    /// bounding box of the particles the cuts were last computed from; absent for slabs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub boxes: Option<Vec<[[f32; 3]; 2]>>,
+    /// Halo width (m): ghosts come from this far beyond a rank's slab or box.
     pub halo_width: f32,
     /// The load-balance tolerance (fraction of the mean owned count).
     pub balance_tolerance: f64,
@@ -48,7 +54,7 @@ pub struct Rank {
 #[cfg(feature = "mpi")]
 struct Built {
     stats: std::sync::Arc<std::sync::Mutex<droplet_mpi::MpiStats>>,
-    axis: usize,
+    decomposition: std::sync::Arc<std::sync::Mutex<droplet_mpi::Decomposition>>,
     halo_width: f32,
     balance_tolerance: f64,
 }
@@ -80,6 +86,7 @@ impl Rank {
             balance_tolerance: args.balance_tolerance,
             halo_scale: args.halo_scale,
             solver_exchanges: !args.skip_solver_exchanges,
+            decomposition: args.decomposition,
         };
         let backend = droplet_mpi::MpiBackend::new(
             setup,
@@ -88,7 +95,7 @@ impl Rank {
         )?;
         *self.backend.borrow_mut() = Some(Built {
             stats: backend.stats(),
-            axis: backend.slabs().axis,
+            decomposition: backend.shared_decomposition(),
             halo_width: backend.halo(),
             balance_tolerance: args.balance_tolerance,
         });
@@ -105,8 +112,18 @@ impl Rank {
         let per_step = |f: fn(&droplet_mpi::MpiStats) -> f64| -> Vec<f64> {
             all.iter().map(|s| f(s) / s.steps.max(1) as f64).collect()
         };
+        let decomposition = built
+            .decomposition
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
         let summary = MpiSummary {
-            axis: built.axis,
+            decomposition: decomposition.kind().name(),
+            axis: decomposition.axis(),
+            boxes: decomposition.boxes().map(|boxes| {
+                (boxes.iter())
+                    .map(|(lo, hi)| [lo.to_array(), hi.to_array()])
+                    .collect()
+            }),
             halo_width: built.halo_width,
             balance_tolerance: built.balance_tolerance,
             rebalances: all.first().map_or(0, |s| s.rebalances),

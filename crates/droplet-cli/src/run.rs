@@ -68,6 +68,13 @@ pub struct RunArgs {
     #[cfg(feature = "mpi")]
     #[arg(long, default_value_t = droplet_mpi::DEFAULT_BALANCE_TOLERANCE, value_name = "FRACTION")]
     pub balance_tolerance: f64,
+    /// Under mpirun: how the scene is split between the ranks: `slabs` (cuts along the
+    /// fluid's longest axis), `rcb` (recursive coordinate bisection: a box per rank), or
+    /// `auto`: slabs when each would be at least 4 halo widths thick along that axis, RCB
+    /// otherwise (docs/mpi.md).
+    #[cfg(feature = "mpi")]
+    #[arg(long, default_value_t = droplet_mpi::DecompositionKind::Auto, value_name = "slabs|rcb|auto")]
+    pub decomposition: droplet_mpi::DecompositionKind,
     /// Under mpirun: the halo as a multiple of the width the methods need. Below 1 the
     /// results are wrong; for the tests that show their tolerances catch a missing ghost
     /// layer.

@@ -205,7 +205,13 @@ impl Tolerance {
     }
 }
 
-fn decomposed_matches_one_process(solver: &str, surface_tension: f32) {
+/// `ranks` ranks with `--decomposition decomposition` against one process.
+fn decomposed_matches_one_process(
+    solver: &str,
+    surface_tension: f32,
+    decomposition: &str,
+    ranks_list: &[usize],
+) {
     let dir = tempfile::tempdir().unwrap();
     let scene = write(dir.path(), "column.toml", &column(solver, surface_tension));
     let reference = dir.path().join("one");
@@ -214,9 +220,9 @@ fn decomposed_matches_one_process(solver: &str, surface_tension: f32) {
     let last = |dir: &Path| read_frame(&dir.join("frame_000003.ply"));
     let one = last(&reference);
     assert_eq!(one.x.len(), PARTICLES);
-    for ranks in [2, 3] {
+    for &ranks in ranks_list {
         let out = dir.path().join(format!("ranks{ranks}"));
-        let summary = run(&scene, &out, ranks, &[]);
+        let summary = run(&scene, &out, ranks, &["--decomposition", decomposition]);
         assert_eq!(summary["ranks"], ranks);
         assert_eq!(summary["particles"], PARTICLES);
         let per_rank: Vec<usize> = summary["particles_per_rank"]
@@ -233,6 +239,28 @@ fn decomposed_matches_one_process(solver: &str, surface_tension: f32) {
             assert!(c > PARTICLES / ranks / 2, "{per_rank:?}");
         }
         let mpi = &summary["mpi"];
+        assert_eq!(mpi["decomposition"], decomposition, "{mpi}");
+        if decomposition == "rcb" {
+            // A box per rank, finite (clipped to the particles), and no slab axis.
+            assert!(mpi["axis"].is_null(), "{mpi}");
+            let boxes = mpi["boxes"].as_array().unwrap();
+            assert_eq!(boxes.len(), ranks);
+            for b in boxes {
+                let corners = b.as_array().unwrap();
+                assert_eq!(corners.len(), 2);
+                assert!(
+                    corners
+                        .iter()
+                        .flat_map(|c| c.as_array().unwrap())
+                        .all(|v| v.is_f64())
+                );
+            }
+        } else {
+            // The axis at the end: y at the start, x or z once the column has spread and
+            // the cuts moved.
+            assert!(mpi["axis"].as_u64() < Some(3), "{mpi}");
+            assert!(mpi.get("boxes").is_none(), "{mpi}");
+        }
         assert!(
             mpi["ghosts_per_rank"]
                 .as_array()
@@ -248,12 +276,13 @@ fn decomposed_matches_one_process(solver: &str, surface_tension: f32) {
             let frame = |d: &Path| read_frame(&d.join(format!("frame_{k:06}.ply")));
             let d = compare(&frame(&reference), &frame(&out));
             eprintln!(
-                "{solver}, {ranks} ranks, frame {k}: {d:?}, rebalances {}",
-                mpi["rebalances"]
+                "{solver}, {decomposition}, {ranks} ranks, frame {k}: {d:?}, rebalances {}, \
+                 per rank {per_rank:?}, ghosts {}",
+                mpi["rebalances"], mpi["ghosts_per_rank"]
             );
             assert!(
                 Tolerance::of(solver).holds(&d),
-                "{solver}, {ranks} ranks, frame {k}: {d:?}"
+                "{solver}, {decomposition}, {ranks} ranks, frame {k}: {d:?}"
             );
         }
         // The column's collapse drifted the counts apart and the cuts moved (the results
@@ -272,20 +301,27 @@ fn decomposed_matches_one_process(solver: &str, surface_tension: f32) {
 
 #[test]
 fn muller2003_on_2_and_3_ranks_matches_one_process() {
-    decomposed_matches_one_process("muller2003", 0.0);
+    decomposed_matches_one_process("muller2003", 0.0, "slabs", &[2, 3]);
+}
+
+/// Recursive coordinate bisection: with 3 ranks the column is cut across y, then its upper
+/// part across z; with 4, across y and then both halves across z.
+#[test]
+fn muller2003_rcb_on_3_and_4_ranks_matches_one_process() {
+    decomposed_matches_one_process("muller2003", 0.0, "rcb", &[3, 4]);
 }
 
 /// With akinci2013 surface tension, whose normals need a third support radius of halo.
 #[test]
 fn wcsph_on_2_and_3_ranks_matches_one_process() {
-    decomposed_matches_one_process("wcsph", 0.05);
+    decomposed_matches_one_process("wcsph", 0.05, "slabs", &[2, 3]);
 }
 
 /// DFSPH, whose solves exchange the ghosts' pressures in every iteration and reduce their
 /// errors over all ranks.
 #[test]
 fn dfsph_on_2_and_3_ranks_matches_one_process() {
-    decomposed_matches_one_process("dfsph", 0.0);
+    decomposed_matches_one_process("dfsph", 0.0, "slabs", &[2, 3]);
 }
 
 /// The tolerances catch a missing ghost layer: with no halo, or (muller2003) a halo of one

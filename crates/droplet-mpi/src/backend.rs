@@ -21,6 +21,8 @@ use mpi::{Count, collective::SystemOperation};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
+use crate::decomposition::{Decomposition, DecompositionKind};
+use crate::rcb::Rcb;
 use crate::slabs::{self, Slabs};
 
 /// The backend's name.
@@ -87,6 +89,9 @@ pub struct MpiOptions {
     /// stale values and the results wrong: only for the test that shows its tolerances
     /// catch that.
     pub solver_exchanges: bool,
+    /// Slabs, RCB, or `auto` (chosen at the start from the fluid's extent; the choice is
+    /// kept when the cuts move). Default `auto`.
+    pub decomposition: DecompositionKind,
 }
 
 impl Default for MpiOptions {
@@ -95,6 +100,7 @@ impl Default for MpiOptions {
             balance_tolerance: DEFAULT_BALANCE_TOLERANCE,
             halo_scale: 1.0,
             solver_exchanges: true,
+            decomposition: DecompositionKind::Auto,
         }
     }
 }
@@ -390,7 +396,9 @@ pub struct MpiBackend {
     ranks: usize,
     /// Particles over all ranks.
     total: usize,
-    slabs: Slabs,
+    decomposition: Decomposition,
+    /// A copy of `decomposition` for the front end (updated when the cuts move).
+    shared: Arc<Mutex<Decomposition>>,
     halo: Real,
     options: MpiOptions,
     owned: Vec<Owned>,
@@ -402,7 +410,7 @@ pub struct MpiBackend {
 
 impl MpiBackend {
     /// Builds rank `world.rank()`'s part of `setup`: every rank resolves the same scene, so
-    /// every rank cuts the same slabs from the full particle set and keeps its own.
+    /// every rank cuts the same decomposition from the full particle set and keeps its own.
     /// MPI must be initialised (the front end holds the universe).
     pub fn new(setup: Setup, threads: Threads, options: MpiOptions) -> Result<Self, BuildError> {
         capabilities().check(
@@ -433,21 +441,17 @@ impl MpiBackend {
         let world = world();
         let (rank, ranks) = (world.rank() as usize, world.size() as usize);
         let total = setup.len();
-        let (mut lo, mut hi) = (Vec3A::splat(Real::INFINITY), Vec3A::splat(-Real::INFINITY));
-        for &x in &setup.positions {
-            lo = lo.min(x);
-            hi = hi.max(x);
-        }
-        let axis = slabs::longest_axis(lo, hi);
-        let slabs = Slabs::at_quantiles(
-            axis,
-            setup.positions.iter().map(|x| x[axis]).collect(),
-            ranks,
-        );
+        let halo = options.halo_scale * halo_width(&setup.params);
+        // `auto` is resolved with the halo the methods need, whatever the halo scale.
+        let kind =
+            options
+                .decomposition
+                .resolve(&setup.positions, ranks, halo_width(&setup.params));
+        let decomposition = Decomposition::at_quantiles(kind, &setup.positions, ranks, halo);
         let rest = setup.params.rest_density;
         let owned: Vec<Owned> = (setup.positions.iter().zip(&setup.velocities))
             .enumerate()
-            .filter(|(_, (x, _))| slabs.owner(**x) == rank)
+            .filter(|(_, (x, _))| decomposition.owner(**x) == rank)
             .map(|(id, (&x, &v))| Owned {
                 id: id as u32,
                 x,
@@ -458,7 +462,6 @@ impl MpiBackend {
                 carried: [0.0; CARRIED],
             })
             .collect();
-        let halo = options.halo_scale * halo_width(&setup.params);
         let mut local = setup;
         local.positions = owned.iter().map(|p| p.x).collect();
         local.velocities = owned.iter().map(|p| p.v).collect();
@@ -472,7 +475,8 @@ impl MpiBackend {
             rank,
             ranks,
             total,
-            slabs,
+            shared: Arc::new(Mutex::new(decomposition.clone())),
+            decomposition,
             halo,
             options,
             owned,
@@ -497,9 +501,15 @@ impl MpiBackend {
         self.halo
     }
 
-    /// The current cuts.
-    pub fn slabs(&self) -> &Slabs {
-        &self.slabs
+    /// The current decomposition.
+    pub fn decomposition(&self) -> &Decomposition {
+        &self.decomposition
+    }
+
+    /// A handle on the current decomposition, updated when the cuts move (it stays valid
+    /// after the backend is boxed as a `dyn Backend`).
+    pub fn shared_decomposition(&self) -> Arc<Mutex<Decomposition>> {
+        Arc::clone(&self.shared)
     }
 
     /// A handle on this rank's figures, updated every step (it stays valid after the
@@ -523,7 +533,7 @@ impl MpiBackend {
         let mut send = vec![Vec::new(); self.ranks];
         let mut kept = Vec::with_capacity(self.owned.len());
         for p in &self.owned {
-            let r = self.slabs.owner(p.x);
+            let r = self.decomposition.owner(p.x);
             if r == self.rank {
                 kept.push(*p);
             } else {
@@ -537,9 +547,10 @@ impl MpiBackend {
         bytes
     }
 
-    /// Moves the cuts to the quantiles along the current longest axis if the counts have
-    /// drifted apart by more than the tolerance, and migrates to them; returns the bytes
-    /// sent, if it did.
+    /// Moves the cuts to the quantiles of the current positions if the counts have drifted
+    /// apart by more than the tolerance, and migrates to them; returns the bytes sent, if
+    /// it did. Slabs gather the coordinates along the current longest axis, RCB all three;
+    /// every rank cuts the same set (gathered rank by rank) the same way.
     fn balance(&mut self, world: &SimpleCommunicator) -> Option<u64> {
         let counts = counts_per_rank_on(world, self.owned.len());
         if !slabs::unbalanced(&counts, self.options.balance_tolerance) {
@@ -555,11 +566,25 @@ impl MpiBackend {
         let (mut glo, mut ghi) = ([0.0 as Real; 3], [0.0 as Real; 3]);
         world.all_reduce_into(&lo[..], &mut glo[..], SystemOperation::min());
         world.all_reduce_into(&hi[..], &mut ghi[..], SystemOperation::min());
-        let axis = slabs::longest_axis(Vec3A::from(glo), -Vec3A::from(ghi));
-        let mine: Vec<f32> = self.owned.iter().map(|p| p.x[axis]).collect();
-        let all = gather_to_all(world, &mine);
-        self.slabs = Slabs::at_quantiles(axis, all, self.ranks);
-        Some(4 * mine.len() as u64 + self.migrate(world))
+        let gathered = match self.decomposition.kind() {
+            DecompositionKind::Rcb => {
+                let mine: Vec<f32> = self.owned.iter().flat_map(|p| p.x.to_array()).collect();
+                let all = gather_to_all(world, &mine);
+                let points: Vec<Vec3A> = all.chunks_exact(3).map(Vec3A::from_slice).collect();
+                self.decomposition = Decomposition::Rcb(Rcb::at_quantiles(&points, self.ranks));
+                mine.len()
+            }
+            _ => {
+                let axis = slabs::longest_axis(Vec3A::from(glo), -Vec3A::from(ghi));
+                let mine: Vec<f32> = self.owned.iter().map(|p| p.x[axis]).collect();
+                let all = gather_to_all(world, &mine);
+                self.decomposition =
+                    Decomposition::Slabs(Slabs::at_quantiles(axis, all, self.ranks));
+                mine.len()
+            }
+        };
+        *self.shared.lock().unwrap_or_else(|e| e.into_inner()) = self.decomposition.clone();
+        Some(4 * gathered as u64 + self.migrate(world))
     }
 
     /// Receives the ghosts and loads owned + ghosts into the engine; returns the bytes sent.
@@ -567,13 +592,14 @@ impl MpiBackend {
         let mut send = vec![Vec::new(); self.ranks];
         let mut sent = vec![Vec::new(); self.ranks];
         for p in &self.owned {
-            self.slabs.for_ghost_ranks(p.x, self.rank, self.halo, |r| {
-                let s: &mut Vec<f32> = &mut send[r];
-                s.push(f32::from_bits(p.id | GHOST_ID_FLAG));
-                s.extend_from_slice(&p.x.to_array());
-                s.extend_from_slice(&p.v.to_array());
-                sent[r].push(p.id);
-            });
+            self.decomposition
+                .for_ghost_ranks(p.x, self.rank, self.halo, |r| {
+                    let s: &mut Vec<f32> = &mut send[r];
+                    s.push(f32::from_bits(p.id | GHOST_ID_FLAG));
+                    s.extend_from_slice(&p.x.to_array());
+                    s.extend_from_slice(&p.v.to_array());
+                    sent[r].push(p.id);
+                });
         }
         let bytes = 4 * send.iter().map(Vec::len).sum::<usize>() as u64;
         let received = exchange(world, &send);

@@ -25,21 +25,9 @@ impl Slabs {
     pub fn at_quantiles(axis: usize, mut coordinates: Vec<Real>, ranks: usize) -> Self {
         assert!(ranks >= 1 && axis < 3);
         coordinates.sort_unstable_by(Real::total_cmp);
-        let c = &coordinates;
-        let n = c.len();
+        let n = coordinates.len();
         let cuts = (1..ranks)
-            .map(|r| {
-                let i = r * n / ranks;
-                if i == 0 {
-                    return Real::NEG_INFINITY;
-                }
-                let below = c[i - 1];
-                let next = c.partition_point(|&x| x <= below);
-                match c.get(next) {
-                    Some(&above) => 0.5 * (below + above),
-                    None => Real::INFINITY,
-                }
-            })
+            .map(|r| cut_below(&coordinates, r * n / ranks))
             .collect();
         Self { axis, cuts }
     }
@@ -84,6 +72,23 @@ impl Slabs {
             }
             f(r);
         }
+    }
+}
+
+/// The cut that leaves the first `i` of the `sorted` coordinates below it, or, when that
+/// would split equal coordinates (a lattice layer), all those equal to the `i`-th too: the
+/// midpoint between the last coordinate below and the next one above, minus infinity for
+/// `i == 0` (nothing below) and plus infinity when nothing is left above. A position goes
+/// below the cut when its coordinate is smaller than it ([`Slabs`] and [`crate::Rcb`]).
+pub fn cut_below(sorted: &[Real], i: usize) -> Real {
+    if i == 0 {
+        return Real::NEG_INFINITY;
+    }
+    let below = sorted[i - 1];
+    let next = sorted.partition_point(|&x| x <= below);
+    match sorted.get(next) {
+        Some(&above) => 0.5 * (below + above),
+        None => Real::INFINITY,
     }
 }
 
