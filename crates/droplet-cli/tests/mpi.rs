@@ -1,7 +1,8 @@
-//! `mpirun -n 2` and `-n 3` against one process (feature `mpi`; scripts/test.sh builds
-//! it and installs OpenMPI). A collapsing column whose slabs are horizontal: the water
-//! falls through the cuts (migration), the counts drift apart (rebalance), and the
-//! adaptive WCSPH step checks the global time step.
+//! `mpirun -n 2` and `-n 3` on slabs, and `-n 3` and `-n 4` on RCB, against one process
+//! (feature `mpi`; scripts/test.sh builds it and installs OpenMPI). A collapsing column
+//! whose slabs are horizontal: the water falls through the cuts (migration), the counts
+//! drift apart (rebalance), and the adaptive WCSPH step checks the global time step. RCB
+//! cuts the column across y and then across z, so its ranks also meet at edges.
 //!
 //! The decomposed run steps every owned particle with the same neighbours as one process,
 //! but its slots are in another order, so neighbour sums round differently (f32) and the
