@@ -20,8 +20,14 @@ pub struct MpiSummary {
     pub rebalance_seconds: f64,
     /// Ghosts each rank received in the last step.
     pub ghosts_per_rank: Vec<usize>,
-    /// Bytes of ghosts each rank sent per step.
+    /// Bytes of ghosts each rank sent per step, at its start.
     pub ghost_bytes_per_step: Vec<f64>,
+    /// Bytes of ghost values each rank sent per step within it (DFSPH's pressures in every
+    /// solver iteration and its predicted velocities; 0 for the state-equation solvers).
+    pub solver_exchange_bytes_per_step: Vec<f64>,
+    /// Exchanges within a step, per step (DFSPH: one per solver iteration, plus one per
+    /// solve and the predicted velocities).
+    pub solver_exchanges_per_step: f64,
     /// Bytes of migrating particles each rank sent per step (rebalances included).
     pub migration_bytes_per_step: Vec<f64>,
     /// Wall time of each rank's local step (owned + ghosts) per step (s).
@@ -113,6 +119,10 @@ impl Rank {
             rebalance_seconds: all.iter().map(|s| s.rebalance_seconds).fold(0.0, f64::max),
             ghosts_per_rank: all.iter().map(|s| s.ghosts).collect(),
             ghost_bytes_per_step: per_step(|s| s.ghost_bytes_sent as f64),
+            solver_exchange_bytes_per_step: per_step(|s| s.solver_exchange_bytes_sent as f64),
+            solver_exchanges_per_step: all
+                .first()
+                .map_or(0.0, |s| s.solver_exchanges as f64 / s.steps.max(1) as f64),
             migration_bytes_per_step: per_step(|s| s.migration_bytes_sent as f64),
             compute_seconds_per_step: per_step(|s| s.compute_seconds),
             exchange_seconds_per_step: per_step(|s| s.exchange_seconds),

@@ -1,7 +1,7 @@
 //! `mpirun -n 2` and `-n 3` against one process (feature `mpi`; scripts/test.sh builds
 //! it and installs OpenMPI). A collapsing column whose slabs are horizontal: the water
-//! falls through the cuts (migration), the counts drift apart (rebalance), and the
-//! adaptive WCSPH step checks the global time step.
+//! falls through the cuts (migration), the counts drift apart (rebalance), the adaptive
+//! WCSPH step checks the global time step, and DFSPH the exchanges within its solves.
 //!
 //! The decomposed run steps every owned particle with the same neighbours as one process,
 //! but its slots are in another order, so neighbour sums round differently (f32) and the

@@ -108,8 +108,13 @@ pub struct MpiStats {
     pub owned: usize,
     /// Ghosts received in the last step.
     pub ghosts: usize,
-    /// Bytes of ghosts this rank sent (all steps).
+    /// Bytes of ghosts this rank sent at the start of the steps (all steps).
     pub ghost_bytes_sent: u64,
+    /// Bytes of ghost values this rank sent within the steps (DFSPH's pressures in each
+    /// solver iteration and its predicted velocities; all steps).
+    pub solver_exchange_bytes_sent: u64,
+    /// Exchanges within the steps (all steps).
+    pub solver_exchanges: u64,
     /// Bytes of migrating particles this rank sent (all steps, rebalances included).
     pub migration_bytes_sent: u64,
     /// Wall time in the ghost and migration exchanges (s).
@@ -188,23 +193,26 @@ struct GhostPlan {
 pub struct MpiCoupling<'a> {
     plan: &'a GhostPlan,
     /// [`MpiOptions::solver_exchanges`].
-    exchanges: bool,
+    enabled: bool,
     /// Per rank, the slots of the values to send it.
     send_slots: Vec<Vec<u32>>,
     /// The slots that take the received values, in arrival order.
     recv_slots: Vec<u32>,
     /// Per slot, whether this rank owns it.
     owned: Vec<bool>,
-    /// Bytes sent in the exchanges (s) and the time spent in them and in the reductions.
+    /// Exchanges made, the bytes sent in them, and the time spent in them and in the
+    /// reductions (s).
+    exchanges: u64,
     bytes: u64,
     seconds: f64,
 }
 
 impl<'a> MpiCoupling<'a> {
-    fn new(plan: &'a GhostPlan, exchanges: bool) -> Self {
+    fn new(plan: &'a GhostPlan, enabled: bool) -> Self {
         Self {
             plan,
-            exchanges,
+            enabled,
+            exchanges: 0,
             send_slots: Vec::new(),
             recv_slots: Vec::new(),
             owned: Vec::new(),
@@ -216,9 +224,10 @@ impl<'a> MpiCoupling<'a> {
     /// Sends `width` words per slot of `words` to the ranks that hold the slots as ghosts
     /// and writes what arrives into this rank's ghost slots.
     fn refresh(&mut self, words: &mut [f32], width: usize) {
-        if !self.exchanges {
+        if !self.enabled {
             return;
         }
+        self.exchanges += 1;
         let t0 = Instant::now();
         let send: Vec<Vec<f32>> = (self.send_slots.iter())
             .map(|slots| {
@@ -751,7 +760,7 @@ impl Backend for MpiBackend {
         if let Some(bytes) = rebalanced {
             migration_bytes += bytes;
         }
-        let mut ghost_bytes = self
+        let ghost_bytes = self
             .load_with_ghosts(&world)
             .expect("owned particles come from the engine, finite");
         let mut exchange_seconds = t0.elapsed().as_secs_f64();
@@ -760,7 +769,7 @@ impl Backend for MpiBackend {
         let t1 = Instant::now();
         let mut coupling = MpiCoupling::new(&self.plan, self.options.solver_exchanges);
         let local = self.cpu.install(|sim| sim.step_coupled(&mut coupling));
-        ghost_bytes += coupling.bytes;
+        let (solver_bytes, solver_exchanges) = (coupling.bytes, coupling.exchanges);
         exchange_seconds += coupling.seconds;
         let compute_seconds = t1.elapsed().as_secs_f64() - coupling.seconds;
         self.keep_owned();
@@ -773,6 +782,8 @@ impl Backend for MpiBackend {
         self.update_stats(|s| {
             s.steps += 1;
             s.ghost_bytes_sent += ghost_bytes;
+            s.solver_exchange_bytes_sent += solver_bytes;
+            s.solver_exchanges += solver_exchanges;
             s.migration_bytes_sent += migration_bytes;
             s.exchange_seconds += exchange_seconds - balance_seconds;
             s.compute_seconds += compute_seconds;
@@ -914,6 +925,8 @@ pub fn all_stats(local: &MpiStats) -> Vec<MpiStats> {
         s.compute_seconds,
         s.rebalances as f64,
         s.rebalance_seconds,
+        s.solver_exchange_bytes_sent as f64,
+        s.solver_exchanges as f64,
     ];
     let world = world();
     let mut all = vec![0.0f64; words.len() * world.size() as usize];
@@ -930,6 +943,8 @@ pub fn all_stats(local: &MpiStats) -> Vec<MpiStats> {
             compute_seconds: w[7],
             rebalances: w[8] as u64,
             rebalance_seconds: w[9],
+            solver_exchange_bytes_sent: w[10] as u64,
+            solver_exchanges: w[11] as u64,
         })
         .collect()
 }

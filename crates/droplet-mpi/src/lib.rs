@@ -7,20 +7,23 @@
 //! One step of [`MpiBackend`]:
 //!
 //! 1. **Migration**: owned particles whose position crossed a cut in the last step go to
-//!    the rank that owns it now, with everything a state-equation step carries between
-//!    steps (stable id, position, velocity, and the density, pressure and surface flag
-//!    that frames show).
+//!    the rank that owns it now, with everything a step carries to the next (stable id,
+//!    position, velocity, DFSPH's warm-start pressures, and the density, pressure and
+//!    surface flag that frames show).
 //! 2. **Balance**: when the owned counts drift apart by more than the tolerance, the cuts
 //!    move to the particle-count quantiles along the fluid's longest axis, and the
 //!    particles migrate to them.
 //! 3. **Ghosts**: one exchange of the ids, positions and velocities within the halo
 //!    ([`halo_width`]: one support radius per chained neighbour pass). Ghost ids carry
 //!    [`GHOST_ID_FLAG`], so the engine leaves them out of its report.
-//! 4. **Time step**: the adaptive step's inputs (largest speed, largest acceleration of the
-//!    last step), each a maximum over owned particles, are reduced over all ranks, so
-//!    every rank steps the same `dt`, the one a single process would choose.
-//! 5. **Step** of owned + ghosts on the rank's [`CpuBackend`]; the owned results are kept.
-//! 6. **Report**: maxima, sums and the blow-up (the lowest failing rank's) are global.
+//! 4. **Step** of owned + ghosts on the rank's [`CpuBackend`] with an `MpiCoupling`
+//!    ([`droplet::coupling`]): the adaptive step's inputs (largest speed, largest
+//!    acceleration), each a maximum over owned particles, are reduced over all ranks, so
+//!    every rank steps the same `dt`, the one a single process would choose; DFSPH's
+//!    solves refresh the ghosts' pressures before every pass that reads them and their
+//!    predicted velocities before the density solve, and average their errors over all
+//!    ranks. The owned results are kept.
+//! 5. **Report**: maxima, sums and the blow-up (the lowest failing rank's) are global.
 
 pub mod slabs;
 
