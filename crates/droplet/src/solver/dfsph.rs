@@ -51,7 +51,7 @@ use crate::kernel::CubicSpline;
 use crate::neighbours::{CHUNK as LIST_CHUNK, NeighbourLists};
 use glam::Vec3A;
 pub use pair_gradients::PairGradients;
-use pair_gradients::push_gradients;
+use pair_gradients::{dot_sum, push_gradients, scaled_sum};
 use rayon::prelude::*;
 
 mod pair_gradients;
@@ -193,7 +193,7 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
     scratch.resize(n);
     let lists = input.neighbours.chunks();
     let PairGradients { fluid, boundary } = &mut scratch.gradients;
-    fluid.resize_with(lists.len(), Vec::new);
+    fluid.resize_with(lists.len(), Default::default);
     boundary.resize_with(lists.len(), Vec::new);
     // The pair gradients, chunk by chunk of the lists.
     (&mut fluid[..], &mut boundary[..], lists)
@@ -231,8 +231,8 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
         .for_each(|(i, (alpha, grad_sum))| {
             let mut sum_grad = Vec3A::ZERO;
             let mut sum_sq = 0.0;
-            for &g in gradients.fluid(lists, i).1 {
-                let g = Vec3A::from(g) * input.mass;
+            for g in gradients.fluid(lists, i).gradients() {
+                let g = g * input.mass;
                 sum_grad += g;
                 sum_sq += g.length_squared();
             }
@@ -284,11 +284,7 @@ fn pressure_accelerations(
         .enumerate()
         .with_min_len(CHUNK)
         .for_each(|(i, a_i)| {
-            let mut sum = Vec3A::ZERO;
-            let (slots, g) = gradients.fluid(lists, i);
-            for (&j, &g) in slots.iter().zip(g) {
-                sum += Vec3A::from(g) * q[j as usize];
-            }
+            let sum = scaled_sum(&gradients.fluid(lists, i), q);
             *a_i = -(q[i] * grad_sum[i] + input.mass * sum);
         });
 }
@@ -304,11 +300,7 @@ fn pressure_density_rate(
     a: &[Vec3A],
     i: usize,
 ) -> Real {
-    let mut sum = 0.0;
-    let (slots, g) = gradients.fluid(input.neighbours.chunks(), i);
-    for (&j, &g) in slots.iter().zip(g) {
-        sum += a[j as usize].dot(g.into());
-    }
+    let sum = dot_sum(&gradients.fluid(input.neighbours.chunks(), i), a);
     a[i].dot(grad_sum[i]) - input.mass * sum
 }
 
@@ -318,9 +310,9 @@ fn pressure_density_rate(
 fn density_rate(input: &DfsphInput, gradients: &PairGradients, v: &[Vec3A], i: usize) -> Real {
     let v_i = v[i];
     let mut rate = 0.0;
-    let (slots, g) = gradients.fluid(input.neighbours.chunks(), i);
-    for (&j, &g) in slots.iter().zip(g) {
-        rate += input.mass * (v_i - v[j as usize]).dot(g.into());
+    let pairs = gradients.fluid(input.neighbours.chunks(), i);
+    for (k, &j) in pairs.slots.iter().enumerate() {
+        rate += input.mass * (v_i - v[j as usize]).dot(pairs.gradient(k));
     }
     input.for_each_wall(gradients, i, input.x[i], |g, w| rate += (v_i - w).dot(g));
     rate

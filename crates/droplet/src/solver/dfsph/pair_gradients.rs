@@ -2,7 +2,7 @@
 //! and read by every pass of the solves.
 
 use crate::Real;
-use crate::block::{LANES, gather_lanes};
+use crate::block::{LANES, gather_lanes, gather_scalars};
 use crate::kernel::CubicSpline;
 use crate::neighbours::{CHUNK as LIST_CHUNK, ChunkNeighbours};
 use glam::{Vec3, Vec3A};
@@ -12,24 +12,160 @@ use glam::{Vec3, Vec3A};
 /// $g_b = \rho_0 V_b \nabla W_{ib}$ for boundary particles. [`super::compute_alpha`] fills them;
 /// the solves' two neighbour passes per iteration read them instead of evaluating the
 /// kernel (a square root and a branch per pair).
+///
+/// The fluid pairs' gradients are stored one array per component ([`Components`]), so that
+/// the solves' passes load four pairs' components at once ([`scaled_sum`], [`dot_sum`]).
 #[derive(Clone, Debug, Default)]
 pub struct PairGradients {
-    pub(super) fluid: Vec<Vec<Vec3>>,
+    pub(super) fluid: Vec<Components>,
     pub(super) boundary: Vec<Vec<Vec3>>,
+}
+
+/// Gradients of one list chunk's fluid pairs, one array per component.
+#[derive(Clone, Debug, Default)]
+pub struct Components {
+    x: Vec<Real>,
+    y: Vec<Real>,
+    z: Vec<Real>,
+}
+
+/// One particle's fluid pairs: neighbour slots and the gradients' components.
+#[derive(Clone, Copy)]
+pub(super) struct Pairs<'g> {
+    pub slots: &'g [u32],
+    x: &'g [Real],
+    y: &'g [Real],
+    z: &'g [Real],
+}
+
+impl Pairs<'_> {
+    /// Pair `k`'s gradient.
+    #[inline(always)]
+    pub fn gradient(&self, k: usize) -> Vec3A {
+        Vec3A::new(self.x[k], self.y[k], self.z[k])
+    }
+
+    /// The pairs' gradients, in order.
+    #[inline(always)]
+    pub fn gradients(&self) -> impl Iterator<Item = Vec3A> + '_ {
+        (0..self.slots.len()).map(|k| self.gradient(k))
+    }
+
+    #[inline(always)]
+    fn lanes(&self, k: usize) -> [wide::f32x4; 3] {
+        let load = |c: &[Real]| {
+            let four: [Real; LANES] = c[k..k + LANES].try_into().expect("four lanes");
+            wide::f32x4::from(four)
+        };
+        [load(self.x), load(self.y), load(self.z)]
+    }
+}
+
+/// $\sum_j s_j \nabla W_{ij}$ over `pairs`, four pairs at a time in SIMD lanes.
+#[inline(always)]
+pub(super) fn scaled_sum(pairs: &Pairs, s: &[Real]) -> Vec3A {
+    use wide::f32x4;
+    let n = pairs.slots.len();
+    let whole = n - n % LANES;
+    let (mut sx, mut sy, mut sz) = (f32x4::ZERO, f32x4::ZERO, f32x4::ZERO);
+    for k in (0..whole).step_by(LANES) {
+        let j: [usize; LANES] = std::array::from_fn(|l| pairs.slots[k + l] as usize);
+        let w = gather_scalars(s, &j);
+        let [gx, gy, gz] = pairs.lanes(k);
+        sx += gx * w;
+        sy += gy * w;
+        sz += gz * w;
+    }
+    let mut sum = Vec3A::new(sx.reduce_add(), sy.reduce_add(), sz.reduce_add());
+    for k in whole..n {
+        sum += pairs.gradient(k) * s[pairs.slots[k] as usize];
+    }
+    sum
+}
+
+/// $\sum_j v_j \cdot \nabla W_{ij}$ over `pairs`, four pairs at a time in SIMD lanes.
+#[inline(always)]
+pub(super) fn dot_sum(pairs: &Pairs, v: &[Vec3A]) -> Real {
+    use wide::f32x4;
+    let n = pairs.slots.len();
+    let whole = n - n % LANES;
+    let mut acc = f32x4::ZERO;
+    for k in (0..whole).step_by(LANES) {
+        let j: [usize; LANES] = std::array::from_fn(|l| pairs.slots[k + l] as usize);
+        let [vx, vy, vz] = gather_lanes(v, &j);
+        let [gx, gy, gz] = pairs.lanes(k);
+        acc += vx * gx + vy * gy + vz * gz;
+    }
+    let mut sum = acc.reduce_add();
+    for k in whole..n {
+        sum += v[pairs.slots[k] as usize].dot(pairs.gradient(k));
+    }
+    sum
+}
+
+impl Components {
+    pub(super) fn clear(&mut self) {
+        self.x.clear();
+        self.y.clear();
+        self.z.clear();
+    }
+
+    fn capacity(&self) -> usize {
+        self.x.capacity() + self.y.capacity() + self.z.capacity()
+    }
+}
+
+/// Where [`push_gradients`] writes.
+pub(super) trait GradientSink {
+    /// Four pairs' gradients, one lane each.
+    fn push_lanes(&mut self, x: wide::f32x4, y: wide::f32x4, z: wide::f32x4);
+    /// One pair's gradient.
+    fn push_one(&mut self, g: Vec3A);
+}
+
+impl GradientSink for Components {
+    #[inline(always)]
+    fn push_lanes(&mut self, x: wide::f32x4, y: wide::f32x4, z: wide::f32x4) {
+        self.x.extend_from_slice(&x.to_array());
+        self.y.extend_from_slice(&y.to_array());
+        self.z.extend_from_slice(&z.to_array());
+    }
+
+    #[inline(always)]
+    fn push_one(&mut self, g: Vec3A) {
+        self.x.push(g.x);
+        self.y.push(g.y);
+        self.z.push(g.z);
+    }
+}
+
+impl GradientSink for Vec<Vec3> {
+    #[inline(always)]
+    fn push_lanes(&mut self, x: wide::f32x4, y: wide::f32x4, z: wide::f32x4) {
+        let rows = wide::f32x4::transpose([x, y, z, wide::f32x4::ZERO]);
+        self.extend(rows.map(|r| Vec3::from_slice(&r.to_array()[..3])));
+    }
+
+    #[inline(always)]
+    fn push_one(&mut self, g: Vec3A) {
+        self.push(g.into());
+    }
 }
 
 impl PairGradients {
     /// Fluid neighbours of `slot` with their gradients.
     #[inline(always)]
-    pub(super) fn fluid<'g>(
-        &'g self,
-        lists: &'g [ChunkNeighbours],
-        slot: usize,
-    ) -> (&'g [u32], &'g [Vec3]) {
+    pub(super) fn fluid<'g>(&'g self, lists: &'g [ChunkNeighbours], slot: usize) -> Pairs<'g> {
         let (c, k) = (slot / LIST_CHUNK, slot % LIST_CHUNK);
         let l = &lists[c];
         let r = l.starts[k] as usize..l.starts[k + 1] as usize;
-        (&l.slots[r.clone()], &self.fluid[c][r])
+        let g = &self.fluid[c];
+        Pairs {
+            slots: &l.slots[r.clone()],
+            x: &g.x[r.clone()],
+            y: &g.y[r.clone()],
+            z: &g.z[r],
+        }
     }
 
     /// Boundary particles near `slot` with their $g_b$ (empty without boundary particles).
@@ -50,13 +186,8 @@ impl PairGradients {
 
     /// Heap bytes held.
     pub(super) fn heap_bytes(&self) -> usize {
-        std::mem::size_of::<Vec3>()
-            * self
-                .fluid
-                .iter()
-                .chain(&self.boundary)
-                .map(Vec::capacity)
-                .sum::<usize>()
+        std::mem::size_of::<Real>() * self.fluid.iter().map(Components::capacity).sum::<usize>()
+            + std::mem::size_of::<Vec3>() * self.boundary.iter().map(Vec::capacity).sum::<usize>()
     }
 }
 
@@ -70,7 +201,7 @@ pub(super) fn push_gradients(
     x: &[Vec3A],
     slots: &[u32],
     weight: impl Fn(usize) -> Real,
-    out: &mut Vec<Vec3>,
+    out: &mut impl GradientSink,
 ) {
     use wide::f32x4;
     let (xi, yi, zi) = (
@@ -86,11 +217,10 @@ pub(super) fn push_gradients(
         let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
         let f = kernel.gradient_factor_lanes((dx * dx + dy * dy + dz * dz).sqrt())
             * f32x4::from(j.map(&weight));
-        let rows = f32x4::transpose([dx * f, dy * f, dz * f, f32x4::ZERO]);
-        out.extend(rows.map(|r| Vec3::from_slice(&r.to_array()[..3])));
+        out.push_lanes(dx * f, dy * f, dz * f);
     }
     for &j in rest {
         let x_ij = x_i - x[j as usize];
-        out.push((kernel.gradient(x_ij, x_ij.length()) * weight(j as usize)).into());
+        out.push_one(kernel.gradient(x_ij, x_ij.length()) * weight(j as usize));
     }
 }
