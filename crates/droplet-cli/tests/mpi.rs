@@ -313,6 +313,13 @@ fn muller2003_rcb_on_3_and_4_ranks_matches_one_process() {
     decomposed_matches_one_process("muller2003", 0.0, "rcb", &[3, 4]);
 }
 
+/// DFSPH's exchanges within its solves on the bisection's boxes (a rank there has
+/// neighbours across two kinds of cut).
+#[test]
+fn dfsph_rcb_on_3_ranks_matches_one_process() {
+    decomposed_matches_one_process("dfsph", 0.0, "rcb", &[3]);
+}
+
 /// With akinci2013 surface tension, whose normals need a third support radius of halo.
 #[test]
 fn wcsph_on_2_and_3_ranks_matches_one_process() {

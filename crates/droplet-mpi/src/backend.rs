@@ -192,7 +192,7 @@ struct GhostPlan {
 }
 
 /// The [`Coupling`] of a decomposed step: the exchanges within the engine's step (DFSPH's
-/// pressures and predicted velocities of the ghosts) follow the step's [`GhostPlan`],
+/// pressures and predicted velocities of the ghosts) follow the step's ghost plan,
 /// mapped onto the slots of the engine's sort; maxima and means are reduced over all
 /// ranks. It is called from the engine's thread pool, one call at a time (MPI is started
 /// with `MPI_THREAD_SERIALIZED`).
@@ -411,6 +411,9 @@ pub struct MpiBackend {
     halo: Real,
     options: MpiOptions,
     owned: Vec<Owned>,
+    /// How far the largest owned count was above the mean right after the last cut
+    /// (fraction of the mean): the floor the cuts could reach.
+    balance_floor: f64,
     /// The ghosts of the current step.
     plan: GhostPlan,
     last_report: StepReport,
@@ -489,6 +492,7 @@ impl MpiBackend {
             halo,
             options,
             owned,
+            balance_floor: 0.0,
             plan: GhostPlan::default(),
             last_report: StepReport::default(),
             stats: Arc::new(Mutex::new(stats)),
@@ -497,6 +501,7 @@ impl MpiBackend {
         backend.load_with_ghosts(&world)?;
         backend.cpu.install(Simulation::recompute_densities);
         backend.keep_owned();
+        backend.balance_floor = slabs::imbalance(&backend.particles_per_rank());
         Ok(backend)
     }
 
@@ -562,7 +567,13 @@ impl MpiBackend {
     /// every rank cuts the same set (gathered rank by rank) the same way.
     fn balance(&mut self, world: &SimpleCommunicator) -> Option<u64> {
         let counts = counts_per_rank_on(world, self.owned.len());
-        if !slabs::unbalanced(&counts, self.options.balance_tolerance) {
+        // Cuts that keep lattice layers whole may not get below the tolerance (a slab of 7
+        // layers where the mean is 6.25 is 12 % over): then the counts must drift half a
+        // tolerance beyond what the last cut reached, or every step would re-cut to the
+        // same cuts (145 rebalances in 200 steps of the dam break on 8 slabs).
+        let tolerance = self.options.balance_tolerance;
+        let threshold = tolerance.max(self.balance_floor + 0.5 * tolerance);
+        if !slabs::unbalanced(&counts, threshold) {
             return None;
         }
         let (mut lo, mut hi) = ([Real::INFINITY; 3], [Real::INFINITY; 3]);
@@ -593,7 +604,9 @@ impl MpiBackend {
             }
         };
         *self.shared.lock().unwrap_or_else(|e| e.into_inner()) = self.decomposition.clone();
-        Some(4 * gathered as u64 + self.migrate(world))
+        let bytes = 4 * gathered as u64 + self.migrate(world);
+        self.balance_floor = slabs::imbalance(&counts_per_rank_on(world, self.owned.len()));
+        Some(bytes)
     }
 
     /// Receives the ghosts and loads owned + ghosts into the engine; returns the bytes sent.

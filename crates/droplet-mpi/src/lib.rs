@@ -1,5 +1,5 @@
 //! Droplet across processes: domain decomposition of the CPU engine over MPI (rsmpi),
-//! issue 18. Every rank steps a [`CpuBackend`] on the particles it owns plus *ghosts*,
+//! issue 18. Every rank steps a [`CpuBackend`](droplet::backend::CpuBackend) on the particles it owns plus *ghosts*,
 //! copies of other ranks' particles within a halo of its region, and keeps only its owned
 //! results. docs/mpi.md has the design and how to run it; docs/performance.md the costs.
 //!
@@ -33,8 +33,8 @@
 //!    from all gathered positions), and the particles migrate to them.
 //! 3. **Ghosts**: one exchange of the ids, positions and velocities within the halo
 //!    ([`halo_width`]: one support radius per chained neighbour pass). Ghost ids carry
-//!    [`GHOST_ID_FLAG`], so the engine leaves them out of its report.
-//! 4. **Step** of owned + ghosts on the rank's [`CpuBackend`] with an `MpiCoupling`
+//!    [`GHOST_ID_FLAG`](droplet::simulation::GHOST_ID_FLAG), so the engine leaves them out of its report.
+//! 4. **Step** of owned + ghosts on the rank's [`CpuBackend`](droplet::backend::CpuBackend) with an `MpiCoupling`
 //!    ([`droplet::coupling`]): the adaptive step's inputs (largest speed, largest
 //!    acceleration), each a maximum over owned particles, are reduced over all ranks, so
 //!    every rank steps the same `dt`, the one a single process would choose; DFSPH's

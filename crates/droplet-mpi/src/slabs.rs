@@ -116,6 +116,17 @@ pub fn unbalanced(counts: &[usize], tolerance: f64) -> bool {
     max > (1.0 + tolerance) * mean
 }
 
+/// How far the largest count is above the mean, as a fraction of the mean (0 when empty).
+pub fn imbalance(counts: &[usize]) -> f64 {
+    let total: usize = counts.iter().sum();
+    if counts.is_empty() || total == 0 {
+        return 0.0;
+    }
+    let mean = total as f64 / counts.len() as f64;
+    let max = counts.iter().copied().max().unwrap_or(0) as f64;
+    max / mean - 1.0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -187,5 +198,6 @@ mod tests {
         assert!(!unbalanced(&[100, 105, 95], 0.1));
         assert!(unbalanced(&[100, 130, 70], 0.1));
         assert!(!unbalanced(&[0, 0], 0.1));
+        assert!((imbalance(&[100, 130, 70]) - 0.3).abs() < 1e-12);
     }
 }
