@@ -51,7 +51,7 @@ use crate::kernel::CubicSpline;
 use crate::neighbours::{CHUNK as LIST_CHUNK, NeighbourLists};
 use glam::Vec3A;
 pub use pair_gradients::PairGradients;
-use pair_gradients::{dot_sum, push_gradients, scaled_sum};
+use pair_gradients::{difference_dot_sum, dot_sum, push_gradients, scaled_sum};
 use rayon::prelude::*;
 
 mod pair_gradients;
@@ -309,11 +309,8 @@ fn pressure_density_rate(
 #[inline]
 fn density_rate(input: &DfsphInput, gradients: &PairGradients, v: &[Vec3A], i: usize) -> Real {
     let v_i = v[i];
-    let mut rate = 0.0;
     let pairs = gradients.fluid(input.neighbours.chunks(), i);
-    for (k, &j) in pairs.slots.iter().enumerate() {
-        rate += input.mass * (v_i - v[j as usize]).dot(pairs.gradient(k));
-    }
+    let mut rate = input.mass * difference_dot_sum(&pairs, v, v_i);
     input.for_each_wall(gradients, i, input.x[i], |g, w| rate += (v_i - w).dot(g));
     rate
 }

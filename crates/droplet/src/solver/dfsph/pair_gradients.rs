@@ -68,10 +68,10 @@ pub(super) fn scaled_sum(pairs: &Pairs, s: &[Real]) -> Vec3A {
     let n = pairs.slots.len();
     let whole = n - n % LANES;
     let (mut sx, mut sy, mut sz) = (f32x4::ZERO, f32x4::ZERO, f32x4::ZERO);
-    for k in (0..whole).step_by(LANES) {
-        let j: [usize; LANES] = std::array::from_fn(|l| pairs.slots[k + l] as usize);
+    for (c, four) in pairs.slots.chunks_exact(LANES).enumerate() {
+        let j: [usize; LANES] = std::array::from_fn(|l| four[l] as usize);
         let w = gather_scalars(s, &j);
-        let [gx, gy, gz] = pairs.lanes(k);
+        let [gx, gy, gz] = pairs.lanes(c * LANES);
         sx += gx * w;
         sy += gy * w;
         sz += gz * w;
@@ -83,6 +83,31 @@ pub(super) fn scaled_sum(pairs: &Pairs, s: &[Real]) -> Vec3A {
     sum
 }
 
+/// $\sum_j (v_i - v_j) \cdot \nabla W_{ij}$ over `pairs`, four pairs at a time in SIMD lanes.
+#[inline(always)]
+pub(super) fn difference_dot_sum(pairs: &Pairs, v: &[Vec3A], v_i: Vec3A) -> Real {
+    use wide::f32x4;
+    let n = pairs.slots.len();
+    let whole = n - n % LANES;
+    let (xi, yi, zi) = (
+        f32x4::splat(v_i.x),
+        f32x4::splat(v_i.y),
+        f32x4::splat(v_i.z),
+    );
+    let mut acc = f32x4::ZERO;
+    for (c, four) in pairs.slots.chunks_exact(LANES).enumerate() {
+        let j: [usize; LANES] = std::array::from_fn(|l| four[l] as usize);
+        let [vx, vy, vz] = gather_lanes(v, &j);
+        let [gx, gy, gz] = pairs.lanes(c * LANES);
+        acc += (xi - vx) * gx + (yi - vy) * gy + (zi - vz) * gz;
+    }
+    let mut sum = acc.reduce_add();
+    for k in whole..n {
+        sum += (v_i - v[pairs.slots[k] as usize]).dot(pairs.gradient(k));
+    }
+    sum
+}
+
 /// $\sum_j v_j \cdot \nabla W_{ij}$ over `pairs`, four pairs at a time in SIMD lanes.
 #[inline(always)]
 pub(super) fn dot_sum(pairs: &Pairs, v: &[Vec3A]) -> Real {
@@ -90,10 +115,10 @@ pub(super) fn dot_sum(pairs: &Pairs, v: &[Vec3A]) -> Real {
     let n = pairs.slots.len();
     let whole = n - n % LANES;
     let mut acc = f32x4::ZERO;
-    for k in (0..whole).step_by(LANES) {
-        let j: [usize; LANES] = std::array::from_fn(|l| pairs.slots[k + l] as usize);
+    for (c, four) in pairs.slots.chunks_exact(LANES).enumerate() {
+        let j: [usize; LANES] = std::array::from_fn(|l| four[l] as usize);
         let [vx, vy, vz] = gather_lanes(v, &j);
-        let [gx, gy, gz] = pairs.lanes(k);
+        let [gx, gy, gz] = pairs.lanes(c * LANES);
         acc += vx * gx + vy * gy + vz * gz;
     }
     let mut sum = acc.reduce_add();
