@@ -15,6 +15,7 @@ use droplet::surface::SurfaceTensionMethod;
 use droplet::{Real, Simulation};
 use glam::Vec3A;
 use mpi::datatype::{Partition, PartitionMut};
+use mpi::request::WaitGuard;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use mpi::{Count, collective::SystemOperation};
@@ -189,6 +190,8 @@ struct GhostPlan {
     /// The ghosts received (ids with [`GHOST_ID_FLAG`]), in arrival order: rank by rank,
     /// each rank's in the order it sent them.
     received: Vec<u32>,
+    /// How many of `received` came from each rank.
+    received_from: Vec<usize>,
 }
 
 /// The [`Coupling`] of a decomposed step: the exchanges within the engine's step (DFSPH's
@@ -228,7 +231,10 @@ impl<'a> MpiCoupling<'a> {
     }
 
     /// Sends `width` words per slot of `words` to the ranks that hold the slots as ghosts
-    /// and writes what arrives into this rank's ghost slots.
+    /// and writes what arrives into this rank's ghost slots. Point to point: messages go
+    /// only to the ranks this one sent ghosts to and come only from those it received
+    /// ghosts from (both known from the step's plan), so the cost does not grow with the
+    /// number of ranks as an all-to-all's does.
     fn refresh(&mut self, words: &mut [f32], width: usize) {
         if !self.enabled {
             return;
@@ -246,7 +252,30 @@ impl<'a> MpiCoupling<'a> {
             })
             .collect();
         self.bytes += 4 * send.iter().map(Vec::len).sum::<usize>() as u64;
-        let received = exchange(&world(), &send);
+        let mut received = vec![0.0f32; width * self.recv_slots.len()];
+        let world = world();
+        mpi::request::scope(|scope| {
+            let _sends: Vec<_> = (send.iter().enumerate())
+                .filter(|(_, buffer)| !buffer.is_empty())
+                .map(|(r, buffer)| {
+                    let process = world.process_at_rank(r as i32);
+                    WaitGuard::from(process.immediate_send_with_tag(
+                        scope,
+                        &buffer[..],
+                        REFRESH_TAG,
+                    ))
+                })
+                .collect();
+            let mut rest = &mut received[..];
+            for (r, &count) in self.plan.received_from.iter().enumerate() {
+                let (mine, next) = rest.split_at_mut(width * count);
+                if count > 0 {
+                    let process = world.process_at_rank(r as i32);
+                    process.receive_into_with_tag(mine, REFRESH_TAG);
+                }
+                rest = next;
+            }
+        });
         for (&k, w) in self.recv_slots.iter().zip(received.chunks_exact(width)) {
             let k = k as usize * width;
             words[k..k + width].copy_from_slice(w);
@@ -254,6 +283,9 @@ impl<'a> MpiCoupling<'a> {
         self.seconds += t0.elapsed().as_secs_f64();
     }
 }
+
+/// The tag of the exchanges within a step (the collectives use their own channel).
+const REFRESH_TAG: mpi::Tag = 18;
 
 impl Coupling for MpiCoupling<'_> {
     fn begin(&mut self, ids: &[u32]) {
@@ -329,6 +361,11 @@ fn displacements(counts: &[Count]) -> Vec<Count> {
 /// Sends `send[r]` to rank `r` (all to all, variable counts); returns what arrived,
 /// rank by rank.
 fn exchange(world: &SimpleCommunicator, send: &[Vec<f32>]) -> Vec<f32> {
+    exchange_counted(world, send).0
+}
+
+/// [`exchange`], with the number of words that came from each rank.
+fn exchange_counted(world: &SimpleCommunicator, send: &[Vec<f32>]) -> (Vec<f32>, Vec<usize>) {
     let counts: Vec<Count> = send.iter().map(|b| b.len() as Count).collect();
     let mut recv_counts = vec![0 as Count; send.len()];
     world.all_to_all_into(&counts[..], &mut recv_counts[..]);
@@ -341,7 +378,7 @@ fn exchange(world: &SimpleCommunicator, send: &[Vec<f32>]) -> Vec<f32> {
         let mut received = PartitionMut::new(&mut out[..], &recv_counts[..], &recv_displs[..]);
         world.all_to_all_varcount_into(&sent, &mut received);
     }
-    out
+    (out, recv_counts.iter().map(|&c| c as usize).collect())
 }
 
 /// Gathers every rank's `local` words on rank 0 (empty elsewhere).
@@ -624,7 +661,7 @@ impl MpiBackend {
                 });
         }
         let bytes = 4 * send.iter().map(Vec::len).sum::<usize>() as u64;
-        let received = exchange(world, &send);
+        let (received, words_from) = exchange_counted(world, &send);
         let ghosts = received.len() / GHOST_WORDS;
         let n = self.owned.len() + ghosts;
         let width = self.cpu.simulation().carried_width();
@@ -651,6 +688,7 @@ impl MpiBackend {
         self.plan = GhostPlan {
             sent,
             received: ids[self.owned.len()..].to_vec(),
+            received_from: words_from.iter().map(|w| w / GHOST_WORDS).collect(),
         };
         (self.cpu.simulation_mut()).replace_particles(ids, x, v, carried)?;
         self.update_stats(|s| s.ghosts = ghosts);
