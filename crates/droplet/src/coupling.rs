@@ -14,8 +14,25 @@
 //! the coupling made global (the time step, the solves' errors).
 
 use crate::Real;
-use crate::solver::dfsph::deterministic_mean;
 use glam::Vec3A;
+use rayon::prelude::*;
+
+/// Chunk of the sums of [`deterministic_mean`].
+const MEAN_CHUNK: usize = 1024;
+
+/// Average of `f(i)` over `0..n`, summed in fixed chunks of 1024 and then in chunk order,
+/// so that it does not depend on the thread count.
+pub fn deterministic_mean(n: usize, f: impl Fn(usize) -> f64 + Sync) -> f64 {
+    let sums: Vec<f64> = (0..n.div_ceil(MEAN_CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            (c * MEAN_CHUNK..((c + 1) * MEAN_CHUNK).min(n))
+                .map(&f)
+                .sum()
+        })
+        .collect();
+    sums.iter().sum::<f64>() / n.max(1) as f64
+}
 
 /// See the module docs. The defaults are those of one process.
 pub trait Coupling: Send {

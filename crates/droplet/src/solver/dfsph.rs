@@ -47,6 +47,7 @@ use super::{IterativeParams, SolveReport};
 use crate::Real;
 use crate::container::BoxFrame;
 use crate::coupling::Coupling;
+pub use crate::coupling::deterministic_mean;
 use crate::kernel::CubicSpline;
 use crate::neighbours::{CHUNK as LIST_CHUNK, NeighbourLists};
 use glam::Vec3A;
@@ -255,15 +256,6 @@ pub fn alpha_floor(mass: Real, kernel: &CubicSpline) -> Real {
     let r = 0.5 * kernel.support_radius();
     let reference = 10.0 * (mass * kernel.gradient(Vec3A::new(r, 0.0, 0.0), r).x).powi(2);
     1e-3 * reference
-}
-
-/// Average of `f(i)` over `0..n`, summed in fixed chunks (deterministic).
-pub fn deterministic_mean(n: usize, f: impl Fn(usize) -> f64 + Sync) -> f64 {
-    let sums: Vec<f64> = (0..n.div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|c| (c * CHUNK..((c + 1) * CHUNK).min(n)).map(&f).sum())
-        .collect();
-    sums.iter().sum::<f64>() / n.max(1) as f64
 }
 
 /// The pressure acceleration of `q` $= p/\rho^2$ (BK17 eqs. 9 and 15 with $\kappa/\rho = p/\rho^2$):
