@@ -88,9 +88,21 @@ pub struct DfsphScratch {
     /// with it the iterations' passes need no loop over the solids
     /// ([`pressure_accelerations`]).
     pub grad_sum: Vec<Vec3A>,
+    /// $S_i = \sum_b g_b$ over the solids (walls and boundary particles) of each particle.
+    pub solid_sum: Vec<Vec3A>,
+    /// $T_i = \sum_b v_b \cdot g_b$ with the solids' velocities: with $S_i$ the solids'
+    /// share of the density rate is $v_i \cdot S_i - T_i$, no loop over the solids
+    /// ([`density_rate`]).
+    pub solid_rate: Vec<Real>,
 }
 
 impl DfsphScratch {
+    /// $(S, T)$ of [`DfsphScratch::solid_sum`] and [`DfsphScratch::solid_rate`].
+    #[cfg(test)]
+    fn solids(&self) -> (&[Vec3A], &[Real]) {
+        (&self.solid_sum, &self.solid_rate)
+    }
+
     fn resize(&mut self, n: usize) {
         self.alpha.resize(n, 0.0);
         self.pressure_rho2.resize(n, 0.0);
@@ -100,6 +112,8 @@ impl DfsphScratch {
         self.v_star.resize(n, Vec3A::ZERO);
         self.residual.resize(n, 0.0);
         self.grad_sum.resize(n, Vec3A::ZERO);
+        self.solid_sum.resize(n, Vec3A::ZERO);
+        self.solid_rate.resize(n, 0.0);
     }
 
     /// Moves the warm-start pressures along with a counting sort of the particles
@@ -120,8 +134,12 @@ impl DfsphScratch {
             + self.pressure_rho2.capacity()
             + self.pressure_rho2_v.capacity()
             + self.excess.capacity()
-            + self.residual.capacity())
-            + 16 * (self.v_star.capacity() + self.accel.capacity() + self.grad_sum.capacity())
+            + self.residual.capacity()
+            + self.solid_rate.capacity())
+            + 16 * (self.v_star.capacity()
+                + self.accel.capacity()
+                + self.grad_sum.capacity()
+                + self.solid_sum.capacity())
             + self.gradients.heap_bytes()
     }
 }
@@ -225,11 +243,17 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
         });
     let gradients = &scratch.gradients;
     let floor = alpha_floor(input.mass, &input.kernel);
-    (&mut scratch.alpha[..], &mut scratch.grad_sum[..])
+    let arrays = (
+        &mut scratch.alpha[..],
+        &mut scratch.grad_sum[..],
+        &mut scratch.solid_sum[..],
+        &mut scratch.solid_rate[..],
+    );
+    arrays
         .into_par_iter()
         .enumerate()
         .with_min_len(CHUNK)
-        .for_each(|(i, (alpha, grad_sum))| {
+        .for_each(|(i, (alpha, grad_sum, solid_sum, solid_rate))| {
             let mut sum_grad = Vec3A::ZERO;
             let mut sum_sq = 0.0;
             for g in gradients.fluid(lists, i).gradients() {
@@ -237,7 +261,13 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
                 sum_grad += g;
                 sum_sq += g.length_squared();
             }
-            input.for_each_wall(gradients, i, input.x[i], |g, _| sum_grad += g);
+            let (mut solids, mut rate) = (Vec3A::ZERO, 0.0);
+            input.for_each_wall(gradients, i, input.x[i], |g, w| {
+                sum_grad += g;
+                solids += g;
+                rate += w.dot(g);
+            });
+            (*solid_sum, *solid_rate) = (solids, rate);
             let denominator = sum_grad.length_squared() + sum_sq;
             *grad_sum = sum_grad;
             *alpha = if denominator > floor {
@@ -297,14 +327,20 @@ fn pressure_density_rate(
 }
 
 /// $\frac{D\rho_i}{Dt} = \sum_j m_j (v_i - v_j) \cdot \nabla W_{ij} + \sum_b (v_i - v_b) \cdot g_b$
-/// (BK17 eq. 8), with the solids' velocities $v_b$.
+/// (BK17 eq. 8), with the solids' velocities $v_b$; the solids' share as
+/// $v_i \cdot S_i - T_i$ with the sums `(S, T)` of [`compute_alpha`] (the same sum regrouped:
+/// no loop over the solids, which was most of this pass's cost with boundary particles).
 #[inline]
-fn density_rate(input: &DfsphInput, gradients: &PairGradients, v: &[Vec3A], i: usize) -> Real {
+fn density_rate(
+    input: &DfsphInput,
+    gradients: &PairGradients,
+    (solid_sum, solid_rate): (&[Vec3A], &[Real]),
+    v: &[Vec3A],
+    i: usize,
+) -> Real {
     let v_i = v[i];
     let pairs = gradients.fluid(input.neighbours.chunks(), i);
-    let mut rate = input.mass * difference_dot_sum(&pairs, v, v_i);
-    input.for_each_wall(gradients, i, input.x[i], |g, w| rate += (v_i - w).dot(g));
-    rate
+    input.mass * difference_dot_sum(&pairs, v, v_i) + v_i.dot(solid_sum[i]) - solid_rate[i]
 }
 
 /// Relaxation of the Jacobi iteration. The pressure system's matrix is not diagonally
@@ -410,7 +446,7 @@ fn warm_start(excess: &[Real], q: &mut [Real], resolved: &(impl Fn(usize) -> boo
 /// Sets `excess[i] = f(i, rate_i)` with the density rate of `v` (fluid and moving solids).
 fn set_excess(
     input: &DfsphInput,
-    gradients: &PairGradients,
+    (gradients, solids): (&PairGradients, (&[Vec3A], &[Real])),
     v: &[Vec3A],
     excess: &mut [Real],
     f: impl Fn(usize, Real) -> Real + Sync,
@@ -419,7 +455,7 @@ fn set_excess(
         .par_iter_mut()
         .enumerate()
         .with_min_len(CHUNK)
-        .for_each(|(i, e)| *e = f(i, density_rate(input, gradients, v, i)));
+        .for_each(|(i, e)| *e = f(i, density_rate(input, gradients, solids, v, i)));
 }
 
 /// Divergence solve (BK17 algorithm 2): makes $D\rho/Dt \le 0$ up to the tolerance (the
@@ -437,13 +473,15 @@ pub fn divergence_solve(
     scratch: &mut DfsphScratch,
     coupling: &mut dyn Coupling,
 ) -> SolveReport {
-    set_excess(
-        input,
-        &scratch.gradients,
-        v,
-        &mut scratch.excess,
-        |_, rate| dt * rate,
-    );
+    let DfsphScratch {
+        gradients,
+        solid_sum,
+        solid_rate,
+        excess,
+        ..
+    } = scratch;
+    let terms = (&*gradients, (&solid_sum[..], &solid_rate[..]));
+    set_excess(input, terms, v, excess, |_, rate| dt * rate);
     let limits = (params.divergence_tolerance, 1, params.max_iterations);
     let resolved = |i: usize| {
         input.neighbours.of(i).len() + input.neighbours.boundary_of(i).len()
@@ -463,13 +501,18 @@ pub fn density_solve(
     scratch: &mut DfsphScratch,
     coupling: &mut dyn Coupling,
 ) -> SolveReport {
-    set_excess(
-        input,
-        &scratch.gradients,
-        &scratch.v_star,
-        &mut scratch.excess,
-        |i, rate| input.density[i] + dt * rate - input.rest_density,
-    );
+    let DfsphScratch {
+        gradients,
+        solid_sum,
+        solid_rate,
+        excess,
+        v_star,
+        ..
+    } = scratch;
+    let terms = (&*gradients, (&solid_sum[..], &solid_rate[..]));
+    set_excess(input, terms, v_star, excess, |i, rate| {
+        input.density[i] + dt * rate - input.rest_density
+    });
     let limits = (
         params.density_tolerance,
         params.min_iterations,
@@ -498,6 +541,7 @@ fn solve(
         residual,
         gradients,
         grad_sum,
+        ..
     } = scratch;
     let (q, v) = match v {
         Some(v) => (pressure_rho2_v, v),
@@ -613,7 +657,7 @@ mod tests {
             * a.to_cols_array().iter().map(|c| c * c).sum::<Real>().sqrt())
             as f64;
         for i in (0..input.x.len()).step_by(37) {
-            let rate = density_rate(&input, &scratch.gradients, &v, i) as f64;
+            let rate = density_rate(&input, &scratch.gradients, scratch.solids(), &v, i) as f64;
             let fd = (density_at(dt, i) - density_at(-dt, i)) / (2.0 * dt as f64);
             assert!(
                 (rate - fd).abs() <= 1e-3 * scale,
@@ -659,6 +703,69 @@ mod tests {
             total.length() <= 1e-5 * scale,
             "momentum {total} of {scale}"
         );
+    }
+
+    /// The density rate with the solids' share regrouped as $v_i \cdot S_i - T_i$ equals the
+    /// pair-by-pair sum $\sum_j m (v_i - v_j) \cdot \nabla W_{ij} + \sum_b (v_i - v_b) \cdot g_b$,
+    /// for water on particle walls and for plane walls of a turning box (moving solids).
+    #[test]
+    fn the_density_rate_counts_every_solid_with_its_velocity() {
+        let text = "version = 1\n[simulation]\nparticle_spacing = 0.02\ntime_step = 0.002\n\
+                    [solver]\npressure = \"dfsph\"\nadaptive_time_step = false\n\
+                    [boundary]\nwalls = \"WALLS\"\n[container]\nsize = 0.2\n\
+                    [[fluid]]\nshape = \"box\"\nmin = [-0.1, -0.1, -0.1]\nmax = [0.1, -0.02, 0.1]\n";
+        for walls in ["particles", "planes"] {
+            let text = text.replace("WALLS", walls);
+            let mut sim = Scene::from_toml_str(&text, "tank")
+                .unwrap()
+                .build()
+                .unwrap();
+            sim.container.angular_velocity = Vec3A::new(0.0, 0.0, 2.0);
+            sim.sort_particles();
+            sim.compute_densities();
+            let input = DfsphInput {
+                wall_half_spaces: walls == "planes",
+                boundary: sim.boundary(),
+                ..input(&sim)
+            };
+            let mut scratch = DfsphScratch::default();
+            compute_alpha(&input, &mut scratch);
+            let mut seed = 7u32;
+            let mut noise = || {
+                seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                (seed >> 8) as Real / (1 << 24) as Real - 0.5
+            };
+            let v: Vec<Vec3A> = (0..input.x.len())
+                .map(|_| Vec3A::new(noise(), noise(), noise()))
+                .collect();
+            let (mut with_solids, mut moving) = (0, 0);
+            for i in 0..input.x.len() {
+                let pairs = scratch.gradients.fluid(input.neighbours.chunks(), i);
+                // f32 sums in another order: the bound is relative to the sum of the terms'
+                // magnitudes.
+                let (mut direct, mut scale) = (0.0, 0.0);
+                for (k, &j) in pairs.slots.iter().enumerate() {
+                    let term = input.mass * (v[i] - v[j as usize]) * pairs.gradient(k);
+                    direct += term.element_sum();
+                    scale += term.abs().element_sum();
+                }
+                input.for_each_wall(&scratch.gradients, i, input.x[i], |g, w| {
+                    direct += (v[i] - w).dot(g);
+                    scale += ((v[i] - w) * g).abs().element_sum();
+                    with_solids += 1;
+                    moving += usize::from(w.length() > 0.0);
+                });
+                let rate = density_rate(&input, &scratch.gradients, scratch.solids(), &v, i);
+                assert!(
+                    (rate - direct).abs() <= 1e-5 * scale.max(1.0),
+                    "{walls}, particle {i}: {rate} vs {direct}"
+                );
+            }
+            assert!(
+                with_solids > 0 && moving > 0,
+                "{walls}: {with_solids} {moving}"
+            );
+        }
     }
 
     #[test]
@@ -724,7 +831,8 @@ mod tests {
         let remaining = included
             .iter()
             .map(|&i| {
-                (dt * density_rate(&input, &scratch.gradients, &v, i)).max(0.0) as f64
+                (dt * density_rate(&input, &scratch.gradients, scratch.solids(), &v, i)).max(0.0)
+                    as f64
                     / input.rest_density as f64
             })
             .sum::<f64>()
