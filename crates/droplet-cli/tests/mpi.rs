@@ -172,19 +172,22 @@ impl Tolerance {
                 max_density: 2e-4,
                 positions: 2e-3,
             },
-            // DFSPH at a fixed 0.4 ms, measured: 1.1e-5, 1.2e-5, 4.3e-7, 3.7e-7, 6.0e-4;
-            // one process with the column moved by 1e-7 m (rounding of its coordinates):
-            // 1.5e-4, 2.6e-4, 8.9e-6, 5.5e-7, 1.0e-2 at step 300; and 2 ranks without the
-            // exchanges within the solves: 4.8e-2, 0.34, 1.4e-2, 6.6e-4, 0.95. With its
-            // adaptive step (3.4 ms here) the collapse turns chaotic within the 300 steps:
-            // 2 ranks and the moved column both differ from one process by 3.6-3.7
-            // spacings at step 300, so the comparison runs at a fixed step.
+            // DFSPH at a fixed 0.4 ms. The bounds sit about 10 times above what a
+            // rounding-size change does to one process (the column moved by 1e-7 m:
+            // 1.5e-4, 2.6e-4, 8.9e-6, 5.5e-7, 1.0e-2 at step 300) and well below 2 ranks
+            // without the exchanges within the solves (4.8e-2, 0.34, 1.4e-2, 6.6e-4, 0.95).
+            // Decomposed runs measured: 2 ranks 8.7e-6, 3.6e-6, 7.3e-8, 6.1e-7, 4.6e-4;
+            // 3 ranks (slabs and RCB alike) up to 1.6e-4 in momentum at step 200 while
+            // the positions agree to 1.3e-4 spacings: as large as the rounding change's.
+            // With its adaptive step (3.4 ms here) the collapse turns chaotic within the
+            // 300 steps: 2 ranks and the moved column both differ from one process by
+            // 3.6-3.7 spacings at step 300, so the comparison runs at a fixed step.
             "dfsph" => Differences {
-                momentum: 1e-4,
-                center_of_mass: 1e-4,
-                mean_density: 1e-5,
+                momentum: 2e-3,
+                center_of_mass: 2e-3,
+                mean_density: 1e-4,
                 max_density: 1e-4,
-                positions: 5e-3,
+                positions: 5e-2,
             },
             // Measured: 6.2e-4, 1.3e-4, 9.9e-5, 1.2e-3, 1.2e-2.
             _ => Differences {
