@@ -36,7 +36,7 @@ pub const DEFAULT_BALANCE_TOLERANCE: f64 = 0.10;
 /// What the decomposition supports: the state-equation solvers (one neighbour exchange per
 /// step is enough for them), DFSPH (the ghosts' pressures refreshed in every iteration of
 /// its solves and their predicted velocities before the density solve, through
-/// [`MpiCoupling`]), the fused colour field and akinci2013 (one more support radius of halo
+/// `MpiCoupling`), the fused colour field and akinci2013 (one more support radius of halo
 /// for its normals), plane walls, no obstacles. The conserving methods need a global sum
 /// per body, zorilla2020 a classification and Monte Carlo samples around each particle,
 /// and boundary particles the rank's share of the walls: not done yet, refused by name.
@@ -139,7 +139,7 @@ pub struct MpiStats {
 
 /// Values per particle a solver may carry between steps (DFSPH's two warm-start pressures;
 /// [`Simulation::carried_width`]).
-const CARRIED: usize = 2;
+const CARRIED: usize = droplet::simulation::MAX_CARRIED_WIDTH;
 
 /// An owned particle between steps.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -177,7 +177,7 @@ impl Owned {
             density: w[7],
             pressure: w[8],
             surface_flag: w[9] as u8,
-            carried: [w[10], w[11]],
+            carried: std::array::from_fn(|k| w[10 + k]),
         }
     }
 }
@@ -199,7 +199,7 @@ struct GhostPlan {
 /// mapped onto the slots of the engine's sort; maxima and means are reduced over all
 /// ranks. It is called from the engine's thread pool, one call at a time (MPI is started
 /// with `MPI_THREAD_SERIALIZED`).
-pub struct MpiCoupling<'a> {
+pub(crate) struct MpiCoupling<'a> {
     plan: &'a GhostPlan,
     /// [`MpiOptions::solver_exchanges`].
     enabled: bool,

@@ -34,6 +34,7 @@ mod step;
 mod substep;
 
 use substep::ChosenSolver;
+pub use substep::MAX_CARRIED_WIDTH;
 
 pub use crate::params::{GravityMode, Params, ViscosityKernel, default_surface_threshold};
 pub use crate::report::{BlowUp, Frame, StageTimings, StepReport};

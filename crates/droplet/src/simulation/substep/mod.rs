@@ -77,7 +77,7 @@ impl ChosenSolver {
     }
 
     /// Values per particle that `solver`'s sub-step carries between steps
-    /// ([`SubStep::carried`]).
+    /// ([`SubStep::carried`]); at most [`MAX_CARRIED_WIDTH`].
     pub fn carried_width(solver: PressureSolver) -> usize {
         match solver {
             PressureSolver::Muller2003 | PressureSolver::Wcsph => 0,
@@ -94,6 +94,10 @@ impl Clone for ChosenSolver {
         }
     }
 }
+
+/// The most values per particle any solver carries between steps (DFSPH's two warm-start
+/// pressures), for fixed-size records such as a decomposed run's migrating particles.
+pub const MAX_CARRIED_WIDTH: usize = dfsph::CARRIED_WIDTH;
 
 /// The stages that [`StageTimings`] bills.
 #[derive(Clone, Copy, Debug)]
@@ -131,6 +135,17 @@ mod tests {
     const COLUMN: &str = "version = 1\n[simulation]\nparticle_spacing = 0.02\ntime_step = 5e-4\n\
         [solver]\npressure = \"dfsph\"\n[[fluid]]\nshape = \"box\"\n\
         min = [-0.1, -0.25, -0.1]\nmax = [0.1, -0.05, 0.1]\n";
+
+    #[test]
+    fn no_solver_carries_more_than_the_maximum() {
+        for solver in [
+            PressureSolver::Muller2003,
+            PressureSolver::Wcsph,
+            PressureSolver::Dfsph,
+        ] {
+            assert!(super::ChosenSolver::carried_width(solver) <= super::MAX_CARRIED_WIDTH);
+        }
+    }
 
     #[test]
     fn a_cloned_dfsph_simulation_steps_to_the_same_bits() {
