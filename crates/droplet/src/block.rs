@@ -514,16 +514,20 @@ mod tests {
 }
 
 /// One chunk of `LANES` pairs (i, j) of the force pass, as an extra term reads it: the
-/// neighbour's volume `m_j / rho_j` (zero in unused lanes), `q = max(h^2 - r^2, 0)`,
-/// `r^2`, and `x_i - x_j`.
+/// neighbours' slots, the neighbour's volume `m_j / rho_j` (zero in unused lanes),
+/// `q = max(h^2 - r^2, 0)`, `r^2`, `r`, and `x_i - x_j`.
 #[derive(Clone, Copy, Debug)]
 pub struct LanePair {
+    /// The neighbours' slots (unused lanes repeat a neighbour; their volume is zero).
+    pub j: [usize; LANES],
     /// Neighbour volume (m^3), masked.
     pub volume: wide::f32x4,
     /// `max(h^2 - r^2, 0)` (m^2).
     pub q: wide::f32x4,
     /// Squared distance (m^2).
     pub r2: wide::f32x4,
+    /// Distance (m).
+    pub r: wide::f32x4,
     /// `x_i - x_j` (m).
     pub dx: wide::f32x4,
     /// `y_i - y_j` (m).
@@ -533,9 +537,11 @@ pub struct LanePair {
 }
 
 /// An extra sum fused into the force pass's loop over the neighbours (the seed's colour
-/// field, `crate::surface::color_field`). `NoTerm` is the pass without one. The pass
-/// accumulates [`PairTerm::add`] over every lane chunk, reduces the lanes with
-/// [`PairTerm::sums`], then adds [`PairTerm::force`] to the particle's force.
+/// field, `crate::surface::color_field`; Akinci et al. 2013's cohesion and curvature,
+/// `crate::surface::akinci2013`). `NoTerm` is the pass without one. For particle `i` the
+/// pass starts from [`PairTerm::zero`], accumulates [`PairTerm::add`] over every lane
+/// chunk, reduces the lanes with [`PairTerm::sums`], then adds [`PairTerm::force`] to the
+/// particle's force.
 pub trait PairTerm: Sync {
     /// False for [`NoTerm`]: the pass then skips the term's code.
     const ACTIVE: bool = true;
@@ -543,14 +549,16 @@ pub trait PairTerm: Sync {
     type Acc: Copy;
     /// Reduced sums.
     type Sums: Copy;
-    /// Accumulators at zero.
-    fn zero(&self) -> Self::Acc;
+    /// Accumulators at zero for particle `i` of density `rho_i` (a term may keep the
+    /// particle's own values in them).
+    fn zero(&self, i: usize, rho_i: Real) -> Self::Acc;
     /// Adds one chunk of pairs.
     fn add(&self, acc: &mut Self::Acc, pairs: &LanePair);
     /// Reduces the lanes (in a fixed order) and applies the kernel's constant factors.
     fn sums(&self, acc: Self::Acc) -> Self::Sums;
-    /// The force density (N/m^3) from the sums; sets `flag` to 1 where it acts.
-    fn force(&self, sums: Self::Sums, flag: &mut u8) -> Vec3A;
+    /// The force density (N/m^3) on particle `i` from its sums; sets `flag` to 1 where it
+    /// acts.
+    fn force(&self, i: usize, sums: Self::Sums, flag: &mut u8) -> Vec3A;
 }
 
 /// No extra term.
@@ -562,13 +570,13 @@ impl PairTerm for NoTerm {
     type Acc = ();
     type Sums = ();
     #[inline(always)]
-    fn zero(&self) {}
+    fn zero(&self, _: usize, _: Real) {}
     #[inline(always)]
     fn add(&self, _: &mut (), _: &LanePair) {}
     #[inline(always)]
     fn sums(&self, _: ()) {}
     #[inline(always)]
-    fn force(&self, _: (), _: &mut u8) -> Vec3A {
+    fn force(&self, _: usize, _: (), _: &mut u8) -> Vec3A {
         Vec3A::ZERO
     }
 }

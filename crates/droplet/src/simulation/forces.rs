@@ -12,6 +12,7 @@ use crate::kernel::{CubicSpline, Poly6, Spiky, Viscosity};
 use crate::neighbours::CHUNK;
 use crate::solver::PressureForce;
 use crate::surface::SurfaceModel;
+use crate::surface::akinci2013::AkinciTerm;
 use crate::surface::color_field::ColorFieldTerm;
 use crate::viscosity;
 use glam::Vec3A;
@@ -24,12 +25,30 @@ impl Simulation {
     pub fn compute_accelerations(&mut self) {
         let h = self.params.support_radius;
         let (sigma, threshold) = (self.params.surface_tension, self.params.surface_threshold);
-        match self.surface.model {
+        match &mut self.surface.model {
             SurfaceModel::Fused if sigma > 0.0 => self.force_pass(
                 &ColorFieldTerm::new(h, sigma, threshold),
                 SurfaceSource::Fused,
             ),
-            SurfaceModel::Fused => self.force_pass(&NoTerm, SurfaceSource::Fused),
+            SurfaceModel::FusedPairwise(pass) if sigma > 0.0 => {
+                // Out of `self` while the force pass borrows it, then back.
+                let normals = std::mem::take(&mut pass.normals);
+                let term = AkinciTerm::new(
+                    &normals,
+                    sigma,
+                    h,
+                    self.params.particle_mass,
+                    self.params.rest_density,
+                    threshold,
+                );
+                self.force_pass(&term, SurfaceSource::FusedAndStage);
+                if let SurfaceModel::FusedPairwise(pass) = &mut self.surface.model {
+                    pass.normals = normals;
+                }
+            }
+            SurfaceModel::Fused | SurfaceModel::FusedPairwise(_) => {
+                self.force_pass(&NoTerm, SurfaceSource::Fused)
+            }
             SurfaceModel::Stage(_) => self.force_pass(&NoTerm, SurfaceSource::Stage),
         }
     }
@@ -75,6 +94,23 @@ impl Simulation {
                             term,
                             Some(flag),
                         ),
+                        SurfaceSource::FusedAndStage => {
+                            let a = ctx.acceleration(
+                                i,
+                                list,
+                                x,
+                                v,
+                                pressure,
+                                volume,
+                                density,
+                                term,
+                                Some(flag),
+                            );
+                            match surface_force.get(i) {
+                                Some(f) => a + *f / density[i],
+                                None => a,
+                            }
+                        }
                     };
                     if let Some(b) = boundary {
                         let near = &lists.boundary_slots[lists.boundary_starts[k] as usize
@@ -134,6 +170,9 @@ enum SurfaceSource {
     Fused,
     /// The surface stage's force density (the stage set the flags).
     Stage,
+    /// The fused term (it sets the flags) and, where the surface force is not empty, that
+    /// force density too (akinci2013's adhesion).
+    FusedAndStage,
 }
 
 /// The equation of state of Müller 2003, eq. (12): $p = k(\rho - \rho_0)$.
@@ -144,6 +183,7 @@ pub fn equation_of_state(rho: Real, rest_density: Real, stiffness: Real) -> Real
 
 /// The neighbourhood of one particle for the force sums.
 struct Neighbourhood<'a> {
+    i: usize,
     x_i: Vec3A,
     v_i: Vec3A,
     p_i: Real,
@@ -215,6 +255,7 @@ impl ForceContext {
         let v_i = v[i];
         let p_i = pressure[i];
         let n = Neighbourhood {
+            i,
             x_i,
             v_i,
             p_i,
@@ -244,7 +285,7 @@ impl ForceContext {
         if let Some(flag) = surface_flag {
             *flag = 0;
             if T::ACTIVE {
-                force += term.force(term_sums, flag);
+                force += term.force(i, term_sums, flag);
             }
         }
         force / density[i] + self.gravity
@@ -321,7 +362,7 @@ impl ForceContext {
         let r_min = f32x4::splat(1e-6 * h);
         let eps = f32x4::splat(viscosity::EPSILON * h * h);
         let mut acc = [zero; 6];
-        let mut term_acc = term.zero();
+        let mut term_acc = term.zero(nb.i, nb.rho_i);
         let (xi, yi, zi) = (
             f32x4::splat(nb.x_i.x),
             f32x4::splat(nb.x_i.y),
@@ -403,9 +444,11 @@ impl ForceContext {
                 }
                 if T::ACTIVE {
                     let pairs = LanePair {
+                        j,
                         volume: vol,
                         q,
                         r2,
+                        r,
                         dx,
                         dy,
                         dz,
@@ -520,6 +563,177 @@ mod tests {
         (out, magnitude)
     }
 
+    /// akinci2013 as the engine runs it (the normals' SIMD pass, then the term in the force
+    /// pass's lanes) against the paper's formula summed pair by pair in f64 from the same
+    /// state: a jittered 7 x 7 x 7 blob (surface, corners and bulk; partial lane chunks),
+    /// the acceleration with sigma = 1 minus the one with sigma = 0. Tolerance: 1e-4 of the
+    /// sum of the terms' magnitudes (f32 sums in another order).
+    #[test]
+    fn the_fused_akinci_force_matches_the_pair_by_pair_sum() {
+        use crate::container::CubeBox;
+        use crate::neighbours::NeighbourLists;
+        use crate::simulation::GravityMode;
+        use crate::surface::SurfaceTensionMethod;
+        use crate::surface::akinci2013::{akinci_gamma, cohesion_spline};
+        let s = 0.02;
+        let mut next = crate::test_support::lcg(5);
+        let x: Vec<Vec3A> = crate::test_support::lattice([7, 7, 7], s)
+            .into_iter()
+            .map(|p| {
+                p - Vec3A::splat(3.0 * s) + (Vec3A::new(next(), next(), next()) - 0.5) * 0.4 * s
+            })
+            .collect();
+        let params = Params {
+            surface_tension: 1.0,
+            surface_tension_method: SurfaceTensionMethod::Akinci2013,
+            ..Params::default()
+        };
+        let n = x.len();
+        let mut sim = Simulation::new(
+            params,
+            CubeBox::new(Vec3A::ZERO, 1.0),
+            GravityMode::Off,
+            x,
+            vec![Vec3A::ZERO; n],
+        )
+        .expect("valid");
+        sim.sort_particles();
+        sim.compute_densities();
+        sim.compute_surface_forces();
+        sim.compute_accelerations();
+        let with = sim.particles.acceleration.clone();
+        let flags = sim.particles.surface_flag.clone();
+        sim.params.surface_tension = 0.0;
+        sim.compute_surface_forces();
+        sim.compute_accelerations();
+        let without = sim.particles.acceleration.clone();
+
+        let p = &sim.particles;
+        let lists = NeighbourLists::new(&p.neighbours);
+        let (h, m, rho_0) = (
+            params.support_radius,
+            params.particle_mass,
+            params.rest_density,
+        );
+        let poly6 = Poly6::new(h);
+        let normal = |i: usize| {
+            let mut n = [0.0f64; 3];
+            for j in lists.others(i) {
+                let g = poly6.gradient(p.x[i] - p.x[j], (p.x[i] - p.x[j]).length_squared())
+                    * p.volume[j]
+                    * h;
+                for c in 0..3 {
+                    n[c] += g[c] as f64;
+                }
+            }
+            n
+        };
+        let normals: Vec<[f64; 3]> = (0..n).map(normal).collect();
+        let gamma = akinci_gamma(1.0, m, rho_0, h) as f64;
+        let mut surface = 0;
+        for i in 0..n {
+            let (mut sum, mut magnitude) = ([0.0f64; 3], [0.0f64; 3]);
+            for j in lists.others(i) {
+                let x_ij = p.x[i] - p.x[j];
+                let r = x_ij.length();
+                let k = 2.0 * rho_0 as f64 / (p.density[i] as f64 + p.density[j] as f64);
+                let c = m as f64 * cohesion_spline(h, r) as f64 / r as f64;
+                for d in 0..3 {
+                    let term = -gamma * k * (c * x_ij[d] as f64 + normals[i][d] - normals[j][d]);
+                    sum[d] += term;
+                    magnitude[d] += term.abs();
+                }
+            }
+            for d in 0..3 {
+                let fused = (with[i][d] - without[i][d]) as f64;
+                assert!(
+                    (fused - sum[d]).abs() <= 1e-4 * magnitude[d] + 1e-6,
+                    "particle {i}, component {d}: fused {fused} vs pair by pair {}",
+                    sum[d]
+                );
+            }
+            let len = normals[i].iter().map(|c| c * c).sum::<f64>().sqrt() / h as f64;
+            let expected = len > params.surface_threshold as f64;
+            surface += expected as usize;
+            // Exactly at the threshold the rounding may decide.
+            if (len - params.surface_threshold as f64).abs() > 1e-3 * len {
+                assert_eq!(
+                    flags[i] == 1,
+                    expected,
+                    "flag of particle {i} (|n| = {len} 1/m)"
+                );
+            }
+        }
+        assert!(
+            surface > 0 && surface < n,
+            "{surface} of {n} particles flagged"
+        );
+    }
+
+    /// akinci2013's adhesion (computed with the normals, added in the force pass): the
+    /// acceleration with `adhesion = 1` minus the one with 0 is the paper's
+    /// $-\beta \sum_k \rho_0 V_k A(r_{ik}) \hat x_{ik}$ (f64, pair by pair) for a block resting on
+    /// the particle floor, zero for particles without boundary neighbours, and pulls the
+    /// bottom layer down.
+    #[test]
+    fn akinci_adhesion_pulls_towards_the_boundary_particles() {
+        use crate::neighbours::NeighbourLists;
+        use crate::surface::akinci2013::{adhesion_spline, akinci_gamma};
+        let mut sim = crate::test_support::prepared(
+            "version = 1\n[simulation]\nparticle_spacing = 0.02\n\
+             [material]\nsurface_tension = 1.0\nadhesion = 1.0\n\
+             [boundary]\nwalls = \"particles\"\n[container]\nsize = 0.3\n\
+             [gravity]\nmode = \"off\"\n\
+             [[fluid]]\nshape = \"box\"\nmin = [-0.05, -0.15, -0.05]\nmax = [0.05, -0.07, 0.05]\n",
+        );
+        sim.compute_surface_forces();
+        sim.compute_accelerations();
+        let with = sim.particles.acceleration.clone();
+        sim.params.adhesion = 0.0;
+        sim.compute_surface_forces();
+        sim.compute_accelerations();
+        let without = sim.particles.acceleration.clone();
+        let params = sim.params;
+        let (h, rho_0) = (params.support_radius, params.rest_density);
+        let beta = akinci_gamma(1.0, params.particle_mass, rho_0, h) as f64;
+        let b = sim.boundary.as_deref().expect("particle walls");
+        let lists = NeighbourLists::new(&sim.particles.neighbours);
+        let x = &sim.particles.x;
+        let (mut touching, mut down) = (0, 0);
+        for i in 0..x.len() {
+            let mut expected = [0.0f64; 3];
+            for &k in lists.boundary_of(i) {
+                let k = k as usize;
+                let x_ik = x[i] - b.positions()[k];
+                let r = x_ik.length();
+                let w = beta * rho_0 as f64 * b.volumes()[k] as f64 * adhesion_spline(h, r) as f64
+                    / r as f64;
+                for d in 0..3 {
+                    expected[d] -= w * x_ik[d] as f64;
+                }
+            }
+            let scale = expected.iter().map(|e| e.abs()).sum::<f64>();
+            if scale > 0.0 {
+                touching += 1;
+                down += (expected[1] < 0.0) as usize;
+            }
+            for d in 0..3 {
+                let got = (with[i][d] - without[i][d]) as f64;
+                assert!(
+                    (got - expected[d]).abs() <= 1e-4 * scale + 1e-6,
+                    "particle {i}, component {d}: {got} vs {}",
+                    expected[d]
+                );
+            }
+        }
+        assert!(
+            touching > 0 && touching < x.len(),
+            "{touching} of {} near the floor",
+            x.len()
+        );
+        assert!(down > touching / 2, "{down} of {touching} pulled down");
+    }
+
     fn split((sums, colour): ([Real; 6], [Real; 4])) -> ([Real; 6], Option<[Real; 4]>) {
         (sums, Some(colour))
     }
@@ -547,6 +761,7 @@ mod tests {
             let neighbours: Vec<u32> = (0..n as u32).collect();
             let i = 0;
             let nb = Neighbourhood {
+                i,
                 x_i: x[i],
                 v_i: v[i],
                 p_i: pressure[i],

@@ -522,6 +522,7 @@ impl Simulation {
             + self.solver.step.heap_bytes()
             + match &self.surface.model {
                 SurfaceModel::Stage(stage) => stage.heap_bytes(),
+                SurfaceModel::FusedPairwise(pass) => pass.heap_bytes(),
                 SurfaceModel::Fused => 0,
             }
             + self.boundary.as_ref().map_or(0, |b| b.heap_bytes())
@@ -604,18 +605,7 @@ impl Simulation {
         let n = self.len();
         let p = &mut self.particles;
         p.surface_flag.resize(n, 0);
-        let SurfaceModel::Stage(stage) = &mut self.surface.model else {
-            // Fused into the force pass.
-            p.surface_force = Vec::new();
-            return;
-        };
-        p.surface_force.resize(n, Vec3A::ZERO);
-        let (force, flag) = (&mut p.surface_force, &mut p.surface_flag);
-        if self.params.surface_tension <= 0.0 {
-            force.fill(Vec3A::ZERO);
-            flag.fill(0);
-            return;
-        }
+        let sigma = self.params.surface_tension;
         let input = SurfaceInput {
             positions: &p.x,
             densities: &p.density,
@@ -627,13 +617,35 @@ impl Simulation {
             step: self.step,
             boundary: self.boundary.as_deref(),
         };
-        let settings = SurfaceSettings {
-            threshold: self.params.surface_threshold,
-            rest_density: self.params.rest_density,
-            adhesion: self.params.adhesion,
-            zorilla2020: &self.params.zorilla2020,
-        };
-        stage.compute(&input, &settings, force, flag);
+        match &mut self.surface.model {
+            SurfaceModel::Stage(stage) => {
+                p.surface_force.resize(n, Vec3A::ZERO);
+                let (force, flag) = (&mut p.surface_force, &mut p.surface_flag);
+                if sigma <= 0.0 {
+                    force.fill(Vec3A::ZERO);
+                    flag.fill(0);
+                    return;
+                }
+                let settings = SurfaceSettings {
+                    threshold: self.params.surface_threshold,
+                    rest_density: self.params.rest_density,
+                    adhesion: self.params.adhesion,
+                    zorilla2020: &self.params.zorilla2020,
+                };
+                stage.compute(&input, &settings, force, flag);
+            }
+            // The normals (and the adhesion, into the surface force) for the force pass.
+            SurfaceModel::FusedPairwise(pass) if sigma > 0.0 => pass.prepare(
+                &input,
+                &crate::surface::akinci2013::Akinci2013Params {
+                    adhesion: self.params.adhesion,
+                },
+                self.params.rest_density,
+                &mut p.surface_force,
+            ),
+            // Fused into the force pass, or off.
+            SurfaceModel::FusedPairwise(_) | SurfaceModel::Fused => p.surface_force.clear(),
+        }
     }
 }
 

@@ -17,15 +17,18 @@
 //!
 //! Each pair's two terms are computed from the same operands in each particle's pass
 //! (gathers over the density pass's lists), so they cancel exactly and the total momentum
-//! moves only by the rounding of the sums. The stage writes a force density (N/m^3, as the
-//! other surface stages) and flags the particles whose colour-field normal is longer than
-//! the threshold (for display; the forces act on every particle).
+//! moves only by the rounding of the sums. The normals take a SIMD pass of their own
+//! ([`scaled_normals`]); the pair terms are summed in the force pass's SIMD lanes
+//! ([`AkinciTerm`], a [`PairTerm`]), which flags the particles whose colour-field normal is
+//! longer than the threshold (for display; the forces act on every particle).
 
 use super::SurfaceInput;
 use crate::Real;
+use crate::block::{LANES, LanePair, PairTerm, gather_lanes, gather_scalars};
 use crate::kernel::Poly6;
 use glam::Vec3A;
 use rayon::prelude::*;
+use wide::f32x4;
 
 /// Minimum particles per rayon task.
 const MIN_LEN: usize = 512;
@@ -42,26 +45,6 @@ impl Default for Akinci2013Params {
     fn default() -> Self {
         Self { adhesion: 0.0 }
     }
-}
-
-/// Colour-field normals $n_i = \sum_{j \ne i} V_j \nabla W_{poly6}(x_i - x_j)$ (1/m).
-pub fn color_normals(input: &SurfaceInput, normals: &mut Vec<Vec3A>) {
-    let x = input.positions;
-    let poly6 = Poly6::new(input.support_radius);
-    normals.resize(x.len(), Vec3A::ZERO);
-    normals
-        .par_iter_mut()
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, n)| {
-            let x_i = x[i];
-            let mut sum = Vec3A::ZERO;
-            for j in input.neighbours.others(i) {
-                let x_ij = x_i - x[j];
-                sum += poly6.gradient(x_ij, x_ij.length_squared()) * input.volumes[j];
-            }
-            *n = sum;
-        });
 }
 
 /// Akinci et al. 2013's cohesion spline $C(r)$ (1/m^3), support $h$.
@@ -168,94 +151,221 @@ pub fn cohesion_surface_energy(mass: Real, rest_density: Real, h: Real) -> Real 
     (-std::f64::consts::PI * nu * nu / 2.0 * integral) as Real
 }
 
-/// akinci2013 as a surface stage; keeps the colour-field normals between steps.
+/// akinci2013 as the engine runs it ([`super::SurfaceModel::FusedPairwise`]): a pass of its
+/// own for the scaled normals ([`Akinci2013Pass::prepare`]; the adhesion too, which reads
+/// only boundary particles), then the cohesion and curvature summed in the force pass's
+/// SIMD lanes ([`AkinciTerm`]). Keeps the normals between steps.
 #[derive(Debug, Default)]
-pub struct Akinci2013Stage {
-    normals: Vec<Vec3A>,
+pub struct Akinci2013Pass {
+    /// Akinci's normals $h n_i$ per slot (dimensionless), from the last [`Self::prepare`].
+    pub normals: Vec<Vec3A>,
 }
 
-impl super::SurfaceStage for Akinci2013Stage {
-    fn compute(
+impl Akinci2013Pass {
+    /// Fills [`Self::normals`] and, where adhesion is on and there are boundary particles,
+    /// `adhesion` with the adhesion force density (N/m^3) of every slot; otherwise empties
+    /// `adhesion`.
+    pub fn prepare(
         &mut self,
         input: &SurfaceInput,
-        settings: &super::SurfaceSettings,
-        force: &mut [Vec3A],
-        flag: &mut [u8],
+        params: &Akinci2013Params,
+        rest_density: Real,
+        adhesion: &mut Vec<Vec3A>,
     ) {
-        akinci2013(
-            input,
-            &Akinci2013Params {
-                adhesion: settings.adhesion,
-            },
-            settings.rest_density,
-            settings.threshold,
-            &mut self.normals,
-            force,
-            flag,
+        scaled_normals(input, &mut self.normals);
+        let gamma = akinci_gamma(
+            input.surface_tension,
+            input.particle_mass,
+            rest_density,
+            input.support_radius,
         );
+        let beta = params.adhesion * gamma;
+        match input.boundary {
+            Some(b) if beta > 0.0 => adhesion_forces(input, b, beta, rest_density, adhesion),
+            _ => adhesion.clear(),
+        }
     }
 
-    fn heap_bytes(&self) -> usize {
+    /// Heap memory held between steps (bytes).
+    pub fn heap_bytes(&self) -> usize {
         16 * self.normals.capacity()
     }
 }
 
-/// Akinci et al. 2013 (see the module docs): fills `force` (N/m^3) and `is_surface`;
-/// `normals` is scratch.
-pub fn akinci2013(
-    input: &SurfaceInput,
-    params: &Akinci2013Params,
-    rest_density: Real,
-    threshold: Real,
-    normals: &mut Vec<Vec3A>,
-    force: &mut [Vec3A],
-    is_surface: &mut [u8],
-) {
-    color_normals(input, normals);
-    let (x, rho, m) = (input.positions, input.densities, input.particle_mass);
+/// Akinci's normals $h n_i = h \sum_j V_j \nabla W_{poly6}(x_i - x_j)$ of every slot, summed
+/// in SIMD lanes over the density pass's lists (in list order; lanes reduced in a fixed
+/// order, so the result does not depend on the thread count).
+pub fn scaled_normals(input: &SurfaceInput, normals: &mut Vec<Vec3A>) {
+    let (x, volume) = (input.positions, input.volumes);
     let h = input.support_radius;
-    let gamma = akinci_gamma(input.surface_tension, m, rest_density, h);
-    let beta = params.adhesion * gamma;
-    // The flags from the colour-field normal, then the normals scaled by h (Akinci's n).
-    let threshold2 = threshold * threshold;
-    (&mut normals[..], &mut is_surface[..])
-        .into_par_iter()
+    let h2 = f32x4::splat(h * h);
+    // poly6's gradient is gradient_norm q^2 x_ij, q = h^2 - r^2.
+    let factor = h * Poly6::new(h).gradient_norm();
+    let lane = f32x4::from(std::array::from_fn::<Real, LANES, _>(|l| l as Real));
+    normals.resize(x.len(), Vec3A::ZERO);
+    normals
+        .par_iter_mut()
+        .enumerate()
         .with_min_len(MIN_LEN)
-        .for_each(|(n, flag)| {
-            *flag = (n.length_squared() > threshold2 && gamma > 0.0) as u8;
-            *n *= h;
+        .for_each(|(i, n)| {
+            let x_i = x[i];
+            let (xi, yi, zi) = (
+                f32x4::splat(x_i.x),
+                f32x4::splat(x_i.y),
+                f32x4::splat(x_i.z),
+            );
+            let mut acc = [f32x4::ZERO; 3];
+            for chunk in input.neighbours.of(i).chunks(LANES) {
+                let j: [usize; LANES] =
+                    std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(chunk[0]) as usize);
+                let live = lane.simd_lt(f32x4::splat(chunk.len() as Real));
+                let [xj, yj, zj] = gather_lanes(x, &j);
+                let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
+                let q = (h2 - (dx * dx + dy * dy + dz * dz)).fast_max(f32x4::ZERO);
+                let w = (gather_scalars(volume, &j) * q * q) & live;
+                acc[0] += w * dx;
+                acc[1] += w * dy;
+                acc[2] += w * dz;
+            }
+            *n = Vec3A::new(
+                acc[0].reduce_add(),
+                acc[1].reduce_add(),
+                acc[2].reduce_add(),
+            ) * factor;
         });
-    let normals: &[Vec3A] = normals;
-    let spline = CohesionSpline::new(h, m);
+}
+
+/// The adhesion force density towards the boundary particles,
+/// $\rho_i \cdot -\beta \sum_k \rho_0 V_k A(r_{ik}) \hat x_{ik}$, of every slot.
+fn adhesion_forces(
+    input: &SurfaceInput,
+    boundary: &crate::boundary::BoundaryParticles,
+    beta: Real,
+    rest_density: Real,
+    force: &mut Vec<Vec3A>,
+) {
+    let (x, rho) = (input.positions, input.densities);
+    let h = input.support_radius;
+    let (xb, volume) = (boundary.positions(), boundary.volumes());
+    force.resize(x.len(), Vec3A::ZERO);
     force
         .par_iter_mut()
         .enumerate()
         .with_min_len(MIN_LEN)
         .for_each(|(i, f)| {
-            let (x_i, n_i, rho_i) = (x[i], normals[i], rho[i]);
             let mut a = Vec3A::ZERO;
-            for j in input.neighbours.others(i) {
-                let x_ij = x_i - x[j];
-                let k_ij = 2.0 * rest_density / (rho_i + rho[j]);
-                let cohesion = x_ij * spline.over_r(x_ij.length());
-                a -= (cohesion + (n_i - normals[j])) * k_ij;
-            }
-            a *= gamma;
-            if beta > 0.0
-                && let Some(b) = input.boundary
-            {
-                let (xb, volume) = (b.positions(), b.volumes());
-                for &k in input.neighbours.boundary_of(i) {
-                    let k = k as usize;
-                    let x_ik = x_i - xb[k];
-                    let r = x_ik.length();
-                    if r > 0.0 {
-                        a -= x_ik * (beta * rest_density * volume[k] * adhesion_spline(h, r) / r);
-                    }
+            for &k in input.neighbours.boundary_of(i) {
+                let k = k as usize;
+                let x_ik = x[i] - xb[k];
+                let r = x_ik.length();
+                if r > 0.0 {
+                    a -= x_ik * (beta * rest_density * volume[k] * adhesion_spline(h, r) / r);
                 }
             }
-            *f = a * rho_i;
+            *f = a * rho[i];
         });
+}
+
+/// Akinci et al. 2013's cohesion and curvature between fluid pairs as a [`PairTerm`] of the
+/// force pass: on particle $i$ the force density
+/// $-\gamma \rho_i \sum_j K_{ij}\,(m_j C(r)\,x_{ij} / r + n_i - n_j)$ with
+/// $K_{ij} = 2\rho_0 / (\rho_i + \rho_j)$, $\rho_j = m / V_j$. Both particles of a pair
+/// compute its terms from the same operands, so they cancel exactly.
+#[derive(Clone, Copy, Debug)]
+pub struct AkinciTerm<'a> {
+    /// $h n$ per slot ([`scaled_normals`]).
+    normals: &'a [Vec3A],
+    h: f32x4,
+    half_h: f32x4,
+    r_min: f32x4,
+    /// `m 32 / (pi h^9)` and `h^6 / 64` ([`CohesionSpline::constants`]).
+    norm: f32x4,
+    offset: f32x4,
+    two_rho0: f32x4,
+    mass: f32x4,
+    /// $-\gamma$.
+    scale: Real,
+    /// `(threshold h)^2`: a particle whose unscaled normal is longer than the threshold is
+    /// flagged as surface.
+    threshold2: Real,
+}
+
+impl<'a> AkinciTerm<'a> {
+    /// The term for surface tension `sigma` (N/m), the normals of [`scaled_normals`],
+    /// support radius `h`, particle mass, rest density and the surface threshold (1/m).
+    pub fn new(
+        normals: &'a [Vec3A],
+        sigma: Real,
+        h: Real,
+        mass: Real,
+        rest_density: Real,
+        threshold: Real,
+    ) -> Self {
+        let (norm, offset) = CohesionSpline::new(h, mass).constants();
+        Self {
+            normals,
+            h: f32x4::splat(h),
+            half_h: f32x4::splat(0.5 * h),
+            r_min: f32x4::splat(1e-6 * h),
+            norm: f32x4::splat(norm),
+            offset: f32x4::splat(offset),
+            two_rho0: f32x4::splat(2.0 * rest_density),
+            mass: f32x4::splat(mass),
+            scale: -akinci_gamma(sigma, mass, rest_density, h),
+            threshold2: (threshold * h) * (threshold * h),
+        }
+    }
+}
+
+impl PairTerm for AkinciTerm<'_> {
+    /// `[sum (3), h n_i (3), rho_i]` lane-wise.
+    type Acc = [f32x4; 7];
+    /// `rho_i sum_j K_ij (m C x_ij / r + n_i - n_j)`.
+    type Sums = [Real; 3];
+
+    #[inline(always)]
+    fn zero(&self, i: usize, rho_i: Real) -> Self::Acc {
+        let n = self.normals[i];
+        let z = f32x4::ZERO;
+        [
+            z,
+            z,
+            z,
+            f32x4::splat(n.x),
+            f32x4::splat(n.y),
+            f32x4::splat(n.z),
+            f32x4::splat(rho_i),
+        ]
+    }
+
+    #[inline(always)]
+    fn add(&self, acc: &mut Self::Acc, p: &LanePair) {
+        let [nxj, nyj, nzj] = gather_lanes(self.normals, &p.j);
+        // K_ij = 2 rho_0 / (rho_i + m / V_j) = 2 rho_0 V_j / (rho_i V_j + m): zero in the
+        // unused lanes, whose volume is zero.
+        let k = self.two_rho0 * p.volume / (acc[6] * p.volume + self.mass);
+        // m C(r) / r: norm (h - r)^3 r^2 beyond h/2, norm (2 (h - r)^3 r^2 - offset / r)
+        // inside (r floored only to keep the self pair's product with x_ij = 0 finite).
+        let u = (self.h - p.r).fast_max(f32x4::ZERO);
+        let c = u * u * u * p.r2;
+        let inner = c + c - self.offset / p.r.fast_max(self.r_min);
+        let cohesion = p.r.simd_gt(self.half_h).select(c, inner) * self.norm;
+        acc[0] += k * (cohesion * p.dx + (acc[3] - nxj));
+        acc[1] += k * (cohesion * p.dy + (acc[4] - nyj));
+        acc[2] += k * (cohesion * p.dz + (acc[5] - nzj));
+    }
+
+    #[inline(always)]
+    fn sums(&self, acc: Self::Acc) -> Self::Sums {
+        let rho_i = acc[6].as_array()[0];
+        [0, 1, 2].map(|c| acc[c].reduce_add() * rho_i)
+    }
+
+    #[inline(always)]
+    fn force(&self, i: usize, sums: Self::Sums, flag: &mut u8) -> Vec3A {
+        *flag = (self.scale < 0.0 && self.normals[i].length_squared() > self.threshold2) as u8;
+        Vec3A::from(sums) * self.scale
+    }
 }
 
 #[cfg(test)]

@@ -57,7 +57,7 @@ impl PairTerm for ColorFieldTerm {
     type Sums = [Real; 4];
 
     #[inline(always)]
-    fn zero(&self) -> Self::Acc {
+    fn zero(&self, _: usize, _: Real) -> Self::Acc {
         [f32x4::ZERO; 4]
     }
 
@@ -79,7 +79,7 @@ impl PairTerm for ColorFieldTerm {
     }
 
     #[inline(always)]
-    fn force(&self, sums: Self::Sums, flag: &mut u8) -> Vec3A {
+    fn force(&self, _: usize, sums: Self::Sums, flag: &mut u8) -> Vec3A {
         let normal = Vec3A::new(sums[0], sums[1], sums[2]);
         let f = surface_tension_force(normal, sums[3], self.sigma, self.threshold);
         *flag = (f != Vec3A::ZERO) as u8;

@@ -6,7 +6,10 @@
 //!   *density* (N/m^3, divided by the density in the force pass) and a surface flag per
 //!   slot (akinci2013, zorilla2020, the conserving variants);
 //! - fused into the force pass as a [`crate::block::PairTerm`]: the seed's colour field
-//!   ([`color_field`]), whose sums share the force pass's loop over the neighbours.
+//!   ([`color_field`]), whose sums share the force pass's loop over the neighbours;
+//! - a pass of its own before the force pass for what the pair sums read of the
+//!   neighbours, then a [`crate::block::PairTerm`] of the force pass: akinci2013 (its
+//!   normals, then cohesion and curvature).
 //!
 //! Adding a method: docs/adding-a-method.md.
 
@@ -76,7 +79,7 @@ impl SurfaceTensionMethod {
             Self::Zorilla2020Conserving => {
                 SurfaceModel::Stage(Box::new(zorilla2020::Zorilla2020Stage { conserving: true }))
             }
-            Self::Akinci2013 => SurfaceModel::Stage(Box::<akinci2013::Akinci2013Stage>::default()),
+            Self::Akinci2013 => SurfaceModel::FusedPairwise(akinci2013::Akinci2013Pass::default()),
             #[cfg(test)]
             Self::ExamplePairwise => SurfaceModel::Stage(Box::new(example_method::ExamplePairwise)),
         }
@@ -90,6 +93,9 @@ pub enum SurfaceModel {
     /// The seed's colour field, summed inside the force pass
     /// ([`color_field::ColorFieldTerm`]).
     Fused,
+    /// akinci2013: its normals in a pass of their own, its pair terms summed inside the
+    /// force pass ([`akinci2013::AkinciTerm`]).
+    FusedPairwise(akinci2013::Akinci2013Pass),
     /// A stage of its own before the force pass.
     Stage(Box<dyn SurfaceStage>),
 }
