@@ -10,7 +10,7 @@ type ParamKey = (typeof paramKeys)[number];
 
 /** Log-scale ranges of the sliders. */
 const ranges: Readonly<Record<ParamKey, readonly [number, number]>> = Object.freeze({
-  surface_tension: Object.freeze([0.001, 10] as const),
+  surface_tension: Object.freeze([0.001, 100] as const),
   viscosity: Object.freeze([0.001, 20] as const),
   stiffness: Object.freeze([10, 100000] as const),
   time_step: Object.freeze([1e-5, 2e-3] as const),
