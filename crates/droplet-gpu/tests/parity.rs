@@ -652,6 +652,7 @@ fn akinci_surface_tension_matches_the_cpu() {
         let text = format!(
             "{}[solver]\npressure = \"{solver}\"\n",
             BLOB.replace("\"color_field\"", "\"akinci2013\"")
+                .replace("surface_tension = 1.0", "surface_tension = 3.0")
         );
         let s = setup(&text);
         let start: Vec<Vec3A> = s.positions.clone();

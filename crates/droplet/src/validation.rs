@@ -213,22 +213,19 @@ pub fn known_deviation(
              Not a drift: the centre of mass stays within 1e-7 m."
         }
         ("oscillating_drop", "muller2003", _) => {
-            "With Akinci et al. 2013 (the default since issue #14) the quick drop's deformation \
-             first crosses zero at 0.98-1.10 s (Rayleigh 1.11 s) and then lingers near zero, so \
-             the crossings, and the period from them, move with rounding (one build 2.20 s, the \
-             next 1.50 s); the swing is not Rayleigh's. The seed's pressure force has an extra \
-             p_i sum_j V_j grad W_ij term, a surface force proportional to the pressure, and \
-             Akinci's cohesion keeps the interior at about 1 kPa (stiffness 100), so that term is \
-             large here. The colour field before it: 17 % short at R / h = 4, 27 % long at R / h = 8."
+            "With Akinci et al. 2013 calibrated to its measured surface stress (2026-12-18) the \
+             quick drop first crosses zero at 1.30 s and its period reads 2.60 s (Rayleigh 1.11 \
+             and 2.22 s). The seed's pressure force has an extra p_i sum_j V_j grad W_ij term, a \
+             surface force proportional to the pressure, and Akinci's cohesion keeps the interior \
+             at a few hundred pascal, so that term is large here (docs/surface-tension.md)."
         }
         ("oscillating_drop", "wcsph", _) => {
-            "With Akinci et al. 2013 the WCSPH drop rings, but fast: its first zero crossing comes \
-             at 0.84 s (quick) and 0.83 s (full) against Rayleigh's 1.11 s, the same at both \
-             resolutions, and later crossings come faster still (full: 1.31, 1.67, 2.12 s), which \
-             the reported period averages. At the quick resolution the curvature term does the \
-             restoring (without it the drop does not swing back); at the full one reweighting that \
-             term 8 x changed nothing. gamma is derived from the cohesion's surface energy alone; \
-             its calibration against Rayleigh is open (issue #14, docs/surface-tension.md)."
+            "With Akinci et al. 2013 calibrated to its measured surface stress (gamma = sigma / \
+             (2.93 e), 2026-12-18) the quick WCSPH drop rings at Rayleigh's period (2.19 s), but \
+             its first half swing is slow (first crossing 1.50 s against 1.11 s): it swings 1.2 x \
+             past the linear amplitude. At the full resolution it crossed zero twice (1.44, 2.52 s) \
+             and then stayed oblate, and the smaller the swing the faster it rings: a stiffness \
+             of the particle arrangement that grows with R / h (docs/surface-tension.md)."
         }
         ("oscillating_drop", _, _) => {
             "DFSPH: the deformation <z^2> - (<x^2> + <y^2>)/2 rises to its peak (0.36 s) and then \
@@ -579,7 +576,7 @@ pub fn blob(
     for &(half, spacing, t_end, reached, held) in runs {
         let text = format!(
             "version = 1\n[simulation]\nparticle_spacing = {spacing}\nsupport_radius = {}\ntime_step = 5e-4\n\
-             [material]\nstiffness = 100.0\nviscosity = 10.0\nsurface_tension = 1.0\nsurface_threshold = {}\n{}\
+             [material]\nstiffness = 100.0\nviscosity = 10.0\nsurface_tension = 3.0\nsurface_threshold = {}\n{}\
              [container]\nsize = 0.6\n[gravity]\nmode = \"off\"\n\
              [[fluid]]\nshape = \"box\"\nmin = [-{half}, -{half}, -{half}]\nmax = [{half}, {half}, {half}]\n",
             2.0 * spacing,

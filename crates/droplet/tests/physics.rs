@@ -103,7 +103,7 @@ fn a_water_column_at_rest_settles() {
 fn the_zero_gravity_cube_becomes_a_sphere() {
     let s = scene(
         "version = 1\n[simulation]\nparticle_spacing = 0.01\nsupport_radius = 0.02\ntime_step = 5e-4\n\
-         [material]\nstiffness = 100.0\nviscosity = 10.0\nsurface_tension = 1.0\n\
+         [material]\nstiffness = 100.0\nviscosity = 10.0\nsurface_tension = 3.0\n\
          surface_threshold = 15.0\n[container]\nsize = 0.4\n\
          [gravity]\nmode = \"off\"\n[[fluid]]\nshape = \"box\"\nmin = [-0.05, -0.05, -0.05]\nmax = [0.05, 0.05, 0.05]\n",
     );

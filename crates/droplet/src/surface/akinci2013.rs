@@ -117,18 +117,27 @@ pub fn adhesion_spline(h: Real, r: Real) -> Real {
 }
 
 /// Akinci et al. 2013's $\gamma$ for a surface tension `sigma` (N/m): $\gamma$ scales a
-/// pair force, and what it means as a surface energy depends on the particle mass and
-/// the support radius, so a scene states `sigma` and we divide by
-/// [`cohesion_surface_energy`] (the curvature term adds to it; docs/surface-tension.md
-/// gives the measured Laplace pressure).
+/// pair force, and what it means as a surface tension depends on the particle mass and
+/// the support radius, so a scene states `sigma` and we divide by the model's measured
+/// surface tension per unit $\gamma$: [`SURFACE_STRESS_PER_ENERGY`] times
+/// [`cohesion_surface_energy`].
 pub fn akinci_gamma(sigma: Real, mass: Real, rest_density: Real, h: Real) -> Real {
-    let per_gamma = cohesion_surface_energy(mass, rest_density, h);
+    let per_gamma = SURFACE_STRESS_PER_ENERGY * cohesion_surface_energy(mass, rest_density, h);
     if per_gamma > 0.0 {
         sigma / per_gamma
     } else {
         0.0
     }
 }
+
+/// The model's mechanical surface tension (the Laplace pressure of a resting drop times
+/// `R / 2`) per unit of the cohesion's continuum surface energy [`cohesion_surface_energy`],
+/// measured with WCSPH at `h = 2` spacings: 2.93 at `R / h` = 4 and 6 (3.12 at 3), from the
+/// virial of all pair forces inside resting drops (`tools/surface_tension/akinci_pressure.py`)
+/// and alike from the SPH pressure over three radii (docs/surface-tension.md). The
+/// continuum estimate misses `K_ij`'s strengthening between the particles short of
+/// neighbours at the surface and the discrete arrangement there.
+pub const SURFACE_STRESS_PER_ENERGY: Real = 2.93;
 
 /// Surface energy (N/m) of the cohesion term per unit $\gamma$, in a continuum of
 /// particles of mass `mass` at number density $\nu = \rho_0 / m$: with the pair
