@@ -246,6 +246,26 @@ impl Grid {
         out
     }
 
+    /// Calls `f(range)` for the slot ranges of the cells within `cells` cells of the cell
+    /// of `x` along each axis (`(2 cells + 1)^2` rows of up to `2 cells + 1` cells each,
+    /// clamped to the grid), in slot order: every particle within `cells * cell_size()` of
+    /// `x` lies in one of them. Valid after the arrays were reordered with the permutation.
+    pub fn for_each_range_within(&self, x: Vec3A, cells: u32, mut f: impl FnMut(Range<usize>)) {
+        let [cx, cy, cz] = self.cell_coords(x);
+        let x0 = cx.saturating_sub(cells);
+        let x1 = (cx + cells).min(self.dims[0] - 1);
+        for z in cz.saturating_sub(cells)..=(cz + cells).min(self.dims[2] - 1) {
+            for y in cy.saturating_sub(cells)..=(cy + cells).min(self.dims[1] - 1) {
+                let row = 2 * self.dims[0] * (y + self.dims[1] * z);
+                let range = self.bin_start[(row + 2 * x0) as usize] as usize
+                    ..self.bin_start[(row + 2 * (x1 + 1)) as usize] as usize;
+                if !range.is_empty() {
+                    f(range);
+                }
+            }
+        }
+    }
+
     fn coords_of_cell(&self, cell: u32) -> [u32; 3] {
         let [nx, ny, _] = self.dims;
         [cell % nx, (cell / nx) % ny, cell / (nx * ny)]

@@ -113,13 +113,6 @@ fn only_surface_particles_get_a_force_and_it_points_inwards() {
         sim.step().unwrap();
     }
     let n = sim.len();
-    let flagged = sim.surface_flags().iter().filter(|&&f| f != 0).count();
-    // A ball of radius 6 spacings has about 35 % of its particles in the outer layer.
-    let fraction = flagged as f64 / n as f64;
-    assert!(
-        (0.2..0.5).contains(&fraction),
-        "surface fraction {fraction}"
-    );
     // Recompute the stage on the current state and check the force direction: on a
     // ball, -kappa n points to the centre for the large majority of surface particles.
     let p = sim.params;
@@ -139,6 +132,7 @@ fn only_surface_particles_get_a_force_and_it_points_inwards() {
         surface_tension: p.surface_tension,
         step: sim.step_count(),
         boundary: None,
+        grid: None,
     };
     // The neighbour lists are from before the last move; recompute on a fresh state.
     let fresh = Simulation::new(
@@ -159,12 +153,24 @@ fn only_surface_particles_get_a_force_and_it_points_inwards() {
         densities: fresh.densities(),
         volumes: &vol,
         neighbours: fresh.neighbour_lists(),
+        grid: Some(fresh.grid()),
         ..input
     };
     let mut force = vec![Vec3A::ZERO; n];
     let mut flags = vec![0u8; n];
     zorilla2020::compute_surface_forces(&input, &p.zorilla2020, &mut force, &mut flags);
     let d = zorilla2020::compute(&input, &p.zorilla2020);
+    // A ball of radius 6 spacings has about 35 % of its particles in the outer layer:
+    // those are the particles whose sample sphere was centred on the surface.
+    let surface = d.uncovered.iter().filter(|&&u| u > 0.0).count();
+    let fraction = surface as f64 / n as f64;
+    assert!(
+        (0.2..0.5).contains(&fraction),
+        "surface fraction {fraction}"
+    );
+    // The force acts where the colour gradient does (continuum surface force): on the
+    // particles within a support radius of a surface particle, none deeper.
+    let (h, ball) = (p.support_radius, 0.06);
     let (mut inward, mut total) = (0, 0);
     let mut kappa = Vec::new();
     for i in 0..n {
@@ -174,12 +180,19 @@ fn only_surface_particles_get_a_force_and_it_points_inwards() {
         }
         total += 1;
         let r = fresh.positions()[i] - c;
+        assert!(
+            r.length() > ball - 2.0 * h - 0.01,
+            "a force {:.2} support radii deep",
+            (ball - r.length()) / h
+        );
         inward += (force[i].dot(r) < 0.0) as usize;
         assert!(
             d.normal[i].dot(r) > 0.0 || r.length() < 0.03,
             "normal points inwards at {r}"
         );
-        kappa.push(d.curvature[i] as f64);
+        if d.uncovered[i] > 0.0 {
+            kappa.push(d.curvature[i] as f64);
+        }
     }
     let mean = kappa.iter().sum::<f64>() / kappa.len() as f64;
     let sd = (kappa.iter().map(|k| (k - mean).powi(2)).sum::<f64>() / kappa.len() as f64).sqrt();

@@ -274,6 +274,12 @@ impl Simulation {
         NeighbourLists::new(&self.particles.neighbours)
     }
 
+    /// The grid of the last step's neighbour search (its slot ranges match the slot order
+    /// of [`Simulation::positions`] until the next step).
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
     /// Stable ids in slot order.
     pub fn ids(&self) -> &[u32] {
         &self.particles.ids
@@ -626,6 +632,7 @@ impl Simulation {
             surface_tension: self.params.surface_tension,
             step: self.step,
             boundary: self.boundary.as_deref(),
+            grid: Some(&self.grid),
         };
         let settings = SurfaceSettings {
             threshold: self.params.surface_threshold,

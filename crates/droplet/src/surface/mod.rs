@@ -173,6 +173,10 @@ pub struct SurfaceInput<'a> {
     pub step: u64,
     /// Boundary particles (for adhesion), their lists per fluid particle in `neighbours`.
     pub boundary: Option<&'a crate::boundary::BoundaryParticles>,
+    /// The grid of the neighbour search, its ranges in the same slot order, for methods
+    /// that look farther than the support radius (zorilla2020's coverage); `None` limits
+    /// them to the neighbour lists.
+    pub grid: Option<&'a crate::grid::Grid>,
 }
 
 /// Offsets `x_j - x_i` of the neighbours of slot `i` (itself excluded) closer than `reach`,

@@ -67,6 +67,20 @@ pub struct Zorilla2020Params {
     pub curvature_gain: Real,
     /// Multiplier of the force. Default 1.
     pub force_scale: Real,
+    /// What covers a sample point: the neighbours' balls (the paper's test) or the
+    /// colour field. Default [`Coverage::ColorField`].
+    pub coverage: Coverage,
+    /// Level of the colour field above which a sample point is covered
+    /// ([`Coverage::ColorField`]). Default 0.5.
+    pub color_level: Real,
+    /// Factor on the colour gradient's length as the surface delta
+    /// ([`Coverage::ColorField`]). Default 1.35: summed over the particles, `V |grad c|`
+    /// gives 0.74 of a free surface's area (lattice balls of radius 0.05-0.2 m at
+    /// `h = 2 s`, s = 0.0125 and 0.00625 m; the particle layers end half a spacing inside
+    /// the surface, so the sum misses the outer part of the jump of `c`).
+    pub delta_gain: Real,
+    /// Cap of the exposure weight `u_i / u_flat` of a particle's area. Default 1.
+    pub exposure_cap: Real,
     /// Seed of the sampling. Default 0.
     pub seed: u32,
 }
@@ -76,16 +90,32 @@ impl Default for Zorilla2020Params {
         Self {
             classifier: LinearClassifier::embedded(),
             samples: 64,
-            sample_radius: 0.5,
+            sample_radius: 1.25,
             cover_radius: 0.5,
             normal_smoothing: 1,
             curvature_smoothing: 2,
             flat_fraction: 0.112,
             curvature_gain: 25.0,
             force_scale: 1.0,
+            exposure_cap: 1.0,
+            coverage: Coverage::ColorField,
+            color_level: 0.5,
+            delta_gain: 1.35,
             seed: 0,
         }
     }
+}
+
+/// What covers a Monte Carlo sample point `x_i + R d` (scene key `coverage`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Coverage {
+    /// The paper's test: the point lies within `r_c = cover_radius h` of a neighbour.
+    Balls,
+    /// The point lies where the colour field `c(p) = sum_j V_j W(p - x_j)` (poly6, the
+    /// particle itself included) exceeds `color_level`.
+    #[default]
+    ColorField,
 }
 
 fn halton_table() -> &'static [Vec3A] {
@@ -116,6 +146,10 @@ pub struct Diagnostics {
     pub normal: Vec<Vec3A>,
     /// Smoothed curvature (1/m; zero off the surface).
     pub curvature: Vec<Real>,
+    /// Colour-field gradient `sum_j V_j grad W_ij` (1/m, pointing into the fluid) where
+    /// the force acts as `sigma kappa grad c` ([`Coverage::ColorField`]; empty with
+    /// [`Coverage::Balls`]).
+    pub color_gradient: Vec<Vec3A>,
 }
 
 /// zorilla2020 as a surface stage; `conserving` removes each body's net force
@@ -155,21 +189,40 @@ pub fn compute_surface_forces(
     is_surface: &mut [u8],
 ) {
     let d = compute(input, params);
+    let csf = !d.color_gradient.is_empty();
     force
         .par_iter_mut()
         .zip(is_surface.par_iter_mut())
         .enumerate()
         .with_min_len(MIN_LEN)
         .for_each(|(i, (f, s))| {
+            let sigma = params.force_scale * input.surface_tension;
+            if csf {
+                // Continuum surface force along the smoothed normal: the colour
+                // gradient's length is the smoothed surface delta (it integrates to the
+                // unit jump across the layer); its direction is left out, because its
+                // tangential part would pull surface particles together.
+                let on = d.curvature[i] != 0.0 && input.surface_tension > 0.0;
+                *s = on as u8;
+                *f = if on {
+                    -sigma
+                        * params.delta_gain
+                        * d.curvature[i]
+                        * d.color_gradient[i].length()
+                        * d.normal[i]
+                } else {
+                    Vec3A::ZERO
+                };
+                return;
+            }
             let on = d.uncovered[i] > 0.0 && input.surface_tension > 0.0;
             *s = on as u8;
             *f = if on {
                 // Share of the surface area: the particle's exposure relative to a
                 // particle of a flat surface, so that a barely exposed particle of the
                 // second layer carries little force.
-                let share = (d.uncovered[i] / params.flat_fraction).min(3.0);
-                -params.force_scale * input.surface_tension * share * d.curvature[i] * d.normal[i]
-                    / input.volumes[i].cbrt()
+                let share = (d.uncovered[i] / params.flat_fraction).min(params.exposure_cap);
+                -sigma * share * d.curvature[i] * d.normal[i] / input.volumes[i].cbrt()
             } else {
                 Vec3A::ZERO
             };
@@ -178,16 +231,23 @@ pub fn compute_surface_forces(
 
 /// Runs stages 1-4 and returns their results (slot order).
 pub fn compute(input: &SurfaceInput, params: &Zorilla2020Params) -> Diagnostics {
+    compute_timed(input, params).0
+}
+
+/// [`compute`], and the wall time of its stages (s): classification, Monte Carlo
+/// coverage, normals and curvature (with their smoothing), total.
+pub fn compute_timed(input: &SurfaceInput, params: &Zorilla2020Params) -> (Diagnostics, [f64; 4]) {
+    let t_all = std::time::Instant::now();
+    let mut times = [0.0f64; 4];
     let n = input.positions.len();
     let x = input.positions;
     let lists = input.neighbours;
     let h = input.support_radius;
     let samples = (params.samples as usize).clamp(1, 1024);
     let radius = params.sample_radius * h;
-    let reach = radius + params.cover_radius * h;
-    let table = halton_table();
 
     // 1. Classification.
+    let t_class = std::time::Instant::now();
     let candidate: Vec<u8> = (0..n)
         .into_par_iter()
         .with_min_len(MIN_LEN)
@@ -196,33 +256,21 @@ pub fn compute(input: &SurfaceInput, params: &Zorilla2020Params) -> Diagnostics 
             params.classifier.is_surface(&features(x[i], nb, h)) as u8
         })
         .collect();
+    times[0] = t_class.elapsed().as_secs_f64();
 
-    // 2. Monte Carlo coverage of the candidates. The point `R d` lies in the ball of
-    // radius `r_c` around the offset `o = x_j - x_i` iff
-    // `d . o > (R^2 + |o|^2 - r_c^2) / (2 R)`: one dot product per sample and neighbour,
-    // eight neighbours per SIMD lane group.
+    if params.coverage == Coverage::ColorField {
+        let d = surface_centred(input, params, candidate, samples, radius, &mut times);
+        let total = t_all.elapsed().as_secs_f64();
+        times[2] = total - times[0] - times[1];
+        times[3] = total;
+        return (d, times);
+    }
+
+    // 2. Monte Carlo coverage of the candidates (the paper's ball test).
     let cover = params.cover_radius * h;
-    let coverage: Vec<(Real, Vec3A)> = (0..n)
-        .into_par_iter()
-        .with_min_len(MIN_LEN)
-        .map_init(Lanes::default, |lanes: &mut Lanes, i| {
-            if candidate[i] == 0 {
-                return (0.0, Vec3A::ZERO);
-            }
-            let x_i = x[i];
-            lanes.load(super::neighbour_offsets(lists, x, i, reach), radius, cover);
-            let start = sample_start(params.seed, input.step, x_i, samples);
-            let mut uncovered = 0u32;
-            let mut dir = Vec3A::ZERO;
-            for &d in &table[start..start + samples] {
-                if !lanes.covers(d) {
-                    uncovered += 1;
-                    dir += d;
-                }
-            }
-            (uncovered as Real / samples as Real, dir / samples as Real)
-        })
-        .collect();
+    let t_mc = std::time::Instant::now();
+    let coverage = ball_coverage(input, params, &candidate, radius, cover, samples);
+    times[1] = t_mc.elapsed().as_secs_f64();
     let uncovered: Vec<Real> = coverage.iter().map(|c| c.0).collect();
     let on = |j: usize| uncovered[j] > 0.0;
     let poly6 = Poly6::new(h);
@@ -284,11 +332,361 @@ pub fn compute(input: &SurfaceInput, params: &Zorilla2020Params) -> Diagnostics 
             })
             .collect();
     }
+    let total = t_all.elapsed().as_secs_f64();
+    times[2] = total - times[0] - times[1];
+    times[3] = total;
+    (
+        Diagnostics {
+            candidate,
+            uncovered,
+            normal,
+            curvature,
+            color_gradient: Vec::new(),
+        },
+        times,
+    )
+}
+
+/// Largest shift of a sample sphere's centre from its particle onto the surface / `h`.
+const MAX_SHIFT: Real = 0.5;
+
+/// Stages 2-4 with [`Coverage::ColorField`]: the sample sphere of each candidate is
+/// centred on the colour field's level set (the particle moved along its colour-gradient
+/// normal by Newton steps on `c(x_i + t n) = color_level`), where a sphere of radius `R`
+/// on a surface of mean curvature `kappa` is uncovered over `u = 1/2 + R kappa / 8`
+/// (exactly, for a spherical surface), so `kappa = (8 / R)(u - 1/2)`. A candidate
+/// whose centre would move farther than `MAX_SHIFT h` is interior. The curvature is
+/// smoothed over the surface particles, then carried to every particle with a surface
+/// neighbour (Shepard average), where the force is `sigma kappa grad c`.
+fn surface_centred(
+    input: &SurfaceInput,
+    params: &Zorilla2020Params,
+    candidate: Vec<u8>,
+    samples: usize,
+    radius: Real,
+    times: &mut [f64; 4],
+) -> Diagnostics {
+    let (x, lists, h) = (input.positions, input.neighbours, input.support_radius);
+    let n = x.len();
+    let poly6 = Poly6::new(h);
+    let h2 = h * h;
+    let norm = poly6.value_r2(0.0) / (h2 * h2 * h2);
+    let level = params.color_level;
+    let table = halton_table();
+    let max_shift = MAX_SHIFT * h;
+    let reach = radius + h + max_shift;
+    let volumes = input.volumes;
+    // Colour gradient of every particle from its list (points into the fluid).
+    let color_gradient: Vec<Vec3A> = (0..n)
+        .into_par_iter()
+        .with_min_len(MIN_LEN)
+        .map(|i| {
+            let mut g = Vec3A::ZERO;
+            for j in lists.others(i) {
+                let x_ij = x[i] - x[j];
+                let q = (h2 - x_ij.length_squared()).max(0.0);
+                g += (-6.0 * norm * volumes[j] * q * q) * x_ij;
+            }
+            g
+        })
+        .collect();
+    let t_mc = std::time::Instant::now();
+    // (surface, u, kappa, mean uncovered direction) per slot.
+    let mc: Vec<(bool, Real, Real, Vec3A)> = (0..n)
+        .into_par_iter()
+        .with_min_len(MIN_LEN)
+        .map_init(
+            || (ColorLanes::default(), Vec::<(Vec3A, Real)>::new()),
+            |(lanes, raw), i| {
+                let g = color_gradient[i];
+                if candidate[i] == 0 || g.length_squared() == 0.0 {
+                    return (false, 0.0, 0.0, Vec3A::ZERO);
+                }
+                let x_i = x[i];
+                let outward = -g.normalize();
+                raw.clear();
+                let reach2 = reach * reach;
+                match input.grid {
+                    Some(grid) => {
+                        let cells = (reach / grid.cell_size()).ceil() as u32;
+                        grid.for_each_range_within(x_i, cells, |range| {
+                            let start = range.start;
+                            for (k, &x_j) in x[range].iter().enumerate() {
+                                let o = x_j - x_i;
+                                if o.length_squared() < reach2 {
+                                    raw.push((o, norm * volumes[start + k]));
+                                }
+                            }
+                        });
+                    }
+                    None => raw.extend(lists.of(i).iter().map(|&j| {
+                        let j = j as usize;
+                        (x[j] - x_i, norm * volumes[j])
+                    })),
+                }
+                // c and dc/dt at x_i + t n.
+                let field = |t: Real| {
+                    let p = t * outward;
+                    let (mut c, mut dc) = (0.0, 0.0);
+                    for &(o, w) in raw.iter() {
+                        let d = p - o;
+                        let q = (h2 - d.length_squared()).max(0.0);
+                        c += w * q * q * q;
+                        dc += -6.0 * w * q * q * d.dot(outward);
+                    }
+                    (c, dc)
+                };
+                let mut t = 0.0;
+                let mut ok = false;
+                for _ in 0..4 {
+                    let (c, dc) = field(t);
+                    if dc >= 0.0 {
+                        break;
+                    }
+                    let step = (c - level) / dc;
+                    t = (t - step).clamp(-max_shift, max_shift);
+                    ok = step.abs() < 1e-3 * h;
+                    if ok || t.abs() >= max_shift {
+                        break;
+                    }
+                }
+                if !ok {
+                    let (c, _) = field(t);
+                    ok = (c - level).abs() < 0.05 * level;
+                }
+                if !ok || t.abs() >= max_shift {
+                    return (false, 0.0, 0.0, Vec3A::ZERO);
+                }
+                lanes.begin(radius, h, level);
+                let shift = t * outward;
+                for &(o, w) in raw.iter() {
+                    lanes.push(o - shift, w);
+                }
+                lanes.finish();
+                let start = sample_start(params.seed, input.step, x_i, samples);
+                let mut uncovered = 0u32;
+                let mut dir = Vec3A::ZERO;
+                for &d in &table[start..start + samples] {
+                    if !lanes.covers(d) {
+                        uncovered += 1;
+                        dir += d;
+                    }
+                }
+                let u = uncovered as Real / samples as Real;
+                (true, u, 8.0 / radius * (u - 0.5), dir / samples as Real)
+            },
+        )
+        .collect();
+    times[1] = t_mc.elapsed().as_secs_f64();
+    let surface = |j: usize| mc[j].0;
+    let mut curvature: Vec<Real> = mc.iter().map(|m| m.2).collect();
+    // Smoothing over the surface particles; the last pass also carries the curvature to
+    // every particle with a surface neighbour.
+    let passes = params.curvature_smoothing + 1;
+    for pass in 0..passes {
+        let last = pass + 1 == passes;
+        let prev = curvature;
+        curvature = (0..n)
+            .into_par_iter()
+            .with_min_len(MIN_LEN)
+            .map(|i| {
+                if surface(i) && last {
+                    return prev[i];
+                }
+                if !surface(i) && !last {
+                    return 0.0;
+                }
+                let (mut s, mut w) = (0.0, 0.0);
+                for &j in lists.of(i) {
+                    let j = j as usize;
+                    if surface(j) {
+                        let wij = poly6.value_r2((x[i] - x[j]).length_squared());
+                        s += wij * prev[j];
+                        w += wij;
+                    }
+                }
+                if w > 0.0 { s / w } else { 0.0 }
+            })
+            .collect();
+    }
+    // Normals: kernel-weighted sum of the surface neighbours' mean uncovered directions
+    // (each the direction of its sphere's uncovered cap, the surface normal at the scale
+    // of R), for every particle that carries a curvature.
+    let normal: Vec<Vec3A> = (0..n)
+        .into_par_iter()
+        .with_min_len(MIN_LEN)
+        .map(|i| {
+            if curvature[i] == 0.0 {
+                return Vec3A::ZERO;
+            }
+            let mut s = Vec3A::ZERO;
+            for &j in lists.of(i) {
+                let j = j as usize;
+                if surface(j) {
+                    s += poly6.value_r2((x[i] - x[j]).length_squared()) * mc[j].3;
+                }
+            }
+            s.normalize_or_zero()
+        })
+        .collect();
     Diagnostics {
         candidate,
-        uncovered,
+        uncovered: mc.iter().map(|m| if m.0 { m.1 } else { 0.0 }).collect(),
         normal,
         curvature,
+        color_gradient,
+    }
+}
+
+/// Uncovered fraction and mean uncovered direction of each candidate, by the paper's
+/// test: the point `R d` lies in the ball of radius `r_c` around the offset
+/// `o = x_j - x_i` iff `d . o > (R^2 + |o|^2 - r_c^2) / (2 R)`: one dot product per sample
+/// and neighbour, eight neighbours per SIMD lane group. The neighbours of the list
+/// (within `h`) are tested first; those between `h` and `R + r_c` only for the samples
+/// the near ones leave uncovered, fetched from the grid once per particle that has such
+/// a sample.
+fn ball_coverage(
+    input: &SurfaceInput,
+    params: &Zorilla2020Params,
+    candidate: &[u8],
+    radius: Real,
+    cover: Real,
+    samples: usize,
+) -> Vec<(Real, Vec3A)> {
+    let (x, lists, h) = (input.positions, input.neighbours, input.support_radius);
+    let reach = radius + cover;
+    let table = halton_table();
+    let far_cells = input
+        .grid
+        .filter(|_| reach > h)
+        .map(|g| (g, (reach / g.cell_size()).ceil() as u32));
+    (0..x.len())
+        .into_par_iter()
+        .with_min_len(MIN_LEN)
+        .map_init(
+            || (Lanes::default(), Lanes::default(), Vec::new()),
+            |(near, far, offsets): &mut (Lanes, Lanes, Vec<Vec3A>), i| {
+                if candidate[i] == 0 {
+                    return (0.0, Vec3A::ZERO);
+                }
+                let x_i = x[i];
+                near.load(super::neighbour_offsets(lists, x, i, reach), radius, cover);
+                let mut far_loaded = far_cells.is_none();
+                far.clear();
+                let start = sample_start(params.seed, input.step, x_i, samples);
+                let mut uncovered = 0u32;
+                let mut dir = Vec3A::ZERO;
+                for &d in &table[start..start + samples] {
+                    if near.covers(d) {
+                        continue;
+                    }
+                    if !far_loaded {
+                        far_loaded = true;
+                        let (grid, cells) = far_cells.expect("checked");
+                        let (h2, reach2) = (h * h, reach * reach);
+                        offsets.clear();
+                        grid.for_each_range_within(x_i, cells, |range| {
+                            for &x_j in &x[range] {
+                                let o = x_j - x_i;
+                                let r2 = o.length_squared();
+                                if r2 >= h2 && r2 < reach2 {
+                                    offsets.push(o);
+                                }
+                            }
+                        });
+                        far.load(offsets.iter().copied(), radius, cover);
+                    }
+                    if !far.covers(d) {
+                        uncovered += 1;
+                        dir += d;
+                    }
+                }
+                (uncovered as Real / samples as Real, dir / samples as Real)
+            },
+        )
+        .collect()
+}
+
+/// Neighbour offsets and weights of one particle in SIMD lanes for the colour-field
+/// coverage: `a = R^2 + |o|^2`, `w = V norm` (padding lanes weigh nothing).
+#[derive(Default)]
+struct ColorLanes {
+    ox: Vec<f32x8>,
+    oy: Vec<f32x8>,
+    oz: Vec<f32x8>,
+    a: Vec<f32x8>,
+    w: Vec<f32x8>,
+    buf: [[f32; 8]; 5],
+    k: usize,
+    two_r: f32,
+    h2: f32,
+    level: f32,
+}
+
+impl ColorLanes {
+    fn begin(&mut self, radius: Real, h: Real, level: Real) {
+        self.ox.clear();
+        self.oy.clear();
+        self.oz.clear();
+        self.a.clear();
+        self.w.clear();
+        self.k = 0;
+        self.two_r = 2.0 * radius;
+        self.h2 = h * h;
+        self.level = level;
+        self.buf = [[0.0; 8]; 5];
+        self.buf[3] = [radius * radius; 8];
+    }
+
+    #[inline]
+    fn push(&mut self, o: Vec3A, w: Real) {
+        let k = self.k;
+        self.buf[0][k] = o.x;
+        self.buf[1][k] = o.y;
+        self.buf[2][k] = o.z;
+        self.buf[3][k] = 0.25 * self.two_r * self.two_r + o.length_squared();
+        self.buf[4][k] = w;
+        self.k += 1;
+        if self.k == 8 {
+            self.flush();
+        }
+    }
+
+    fn flush(&mut self) {
+        self.ox.push(f32x8::from(self.buf[0]));
+        self.oy.push(f32x8::from(self.buf[1]));
+        self.oz.push(f32x8::from(self.buf[2]));
+        self.a.push(f32x8::from(self.buf[3]));
+        self.w.push(f32x8::from(self.buf[4]));
+        self.buf = [[0.0; 8]; 5];
+        self.k = 0;
+    }
+
+    fn finish(&mut self) {
+        if self.k > 0 {
+            self.flush();
+        }
+    }
+
+    /// Whether the colour field at `R d` exceeds the level.
+    #[inline]
+    fn covers(&self, d: Vec3A) -> bool {
+        let (dx, dy, dz) = (
+            f32x8::splat(d.x * self.two_r),
+            f32x8::splat(d.y * self.two_r),
+            f32x8::splat(d.z * self.two_r),
+        );
+        let (h2, zero) = (f32x8::splat(self.h2), f32x8::ZERO);
+        let mut c = f32x8::ZERO;
+        for k in 0..self.a.len() {
+            let r2 = self.a[k] - (dx * self.ox[k] + dy * self.oy[k] + dz * self.oz[k]);
+            let q = (h2 - r2).max(zero);
+            c += self.w[k] * q * q * q;
+            if k % 2 == 1 && c.reduce_add() > self.level {
+                return true;
+            }
+        }
+        c.reduce_add() > self.level
     }
 }
 
@@ -303,13 +701,17 @@ struct Lanes {
 }
 
 impl Lanes {
-    fn load(&mut self, offsets: impl Iterator<Item = Vec3A>, radius: Real, cover: Real) {
-        let (mut bx, mut by, mut bz, mut bt) = ([0.0; 8], [0.0; 8], [0.0; 8], [Real::INFINITY; 8]);
-        let mut k = 0;
+    fn clear(&mut self) {
         self.ox.clear();
         self.oy.clear();
         self.oz.clear();
         self.t.clear();
+    }
+
+    fn load(&mut self, offsets: impl Iterator<Item = Vec3A>, radius: Real, cover: Real) {
+        let (mut bx, mut by, mut bz, mut bt) = ([0.0; 8], [0.0; 8], [0.0; 8], [Real::INFINITY; 8]);
+        let mut k = 0;
+        self.clear();
         let (r2, c2, inv2r) = (radius * radius, cover * cover, 0.5 / radius);
         for o in offsets {
             bx[k] = o.x;
@@ -373,6 +775,14 @@ pub struct Zorilla2020Section {
     pub curvature_gain: Option<Real>,
     /// See [`Zorilla2020Params::force_scale`].
     pub force_scale: Option<Real>,
+    /// See [`Zorilla2020Params::exposure_cap`].
+    pub exposure_cap: Option<Real>,
+    /// See [`Zorilla2020Params::coverage`]: `"balls"` or `"color_field"`.
+    pub coverage: Option<Coverage>,
+    /// See [`Zorilla2020Params::color_level`].
+    pub color_level: Option<Real>,
+    /// See [`Zorilla2020Params::delta_gain`].
+    pub delta_gain: Option<Real>,
     /// See [`Zorilla2020Params::seed`].
     pub seed: Option<u32>,
 }
@@ -397,6 +807,10 @@ impl Zorilla2020Section {
             flat_fraction: self.flat_fraction.unwrap_or(d.flat_fraction),
             curvature_gain: self.curvature_gain.unwrap_or(d.curvature_gain),
             force_scale: self.force_scale.unwrap_or(d.force_scale),
+            exposure_cap: self.exposure_cap.unwrap_or(d.exposure_cap),
+            coverage: self.coverage.unwrap_or(d.coverage),
+            color_level: self.color_level.unwrap_or(d.color_level),
+            delta_gain: self.delta_gain.unwrap_or(d.delta_gain),
             seed: self.seed.unwrap_or(d.seed),
         };
         if !(1..=1024).contains(&p.samples) {
@@ -410,17 +824,26 @@ impl Zorilla2020Section {
             ("zorilla2020.cover_radius", p.cover_radius),
             ("zorilla2020.flat_fraction", p.flat_fraction),
             ("zorilla2020.curvature_gain", p.curvature_gain),
+            ("zorilla2020.exposure_cap", p.exposure_cap),
+            ("zorilla2020.color_level", p.color_level),
+            ("zorilla2020.delta_gain", p.delta_gain),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {
                 return Err((key, format!("{v} is not valid: must be positive")));
             }
         }
-        if p.sample_radius + p.cover_radius > 1.0 + 1e-6 {
+        if p.coverage == Coverage::ColorField && p.sample_radius > 2.0 {
+            return Err((
+                "zorilla2020.sample_radius",
+                format!("{} is not valid: at most 2", p.sample_radius),
+            ));
+        }
+        if p.coverage == Coverage::Balls && p.sample_radius + p.cover_radius > 2.0 + 1e-6 {
             return Err((
                 "zorilla2020.sample_radius",
                 format!(
-                    "sample_radius + cover_radius = {} exceeds 1: the neighbour lists end at the support radius",
+                    "sample_radius + cover_radius = {} exceeds 2: the coverage looks at most two support radii far",
                     p.sample_radius + p.cover_radius
                 ),
             ));
@@ -446,7 +869,7 @@ mod tests {
         let s: Zorilla2020Section = toml::from_str("samples = 128\nseed = 3").unwrap();
         let p = s.params().unwrap();
         assert_eq!((p.samples, p.seed), (128, 3));
-        let s: Zorilla2020Section = toml::from_str("sample_radius = 0.7").unwrap();
+        let s: Zorilla2020Section = toml::from_str("sample_radius = 2.5").unwrap();
         assert_eq!(s.params().unwrap_err().0, "zorilla2020.sample_radius");
         let s: Zorilla2020Section = toml::from_str("classifier = \"/nonexistent.json\"").unwrap();
         assert_eq!(s.params().unwrap_err().0, "zorilla2020.classifier");
