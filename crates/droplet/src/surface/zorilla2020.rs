@@ -6,23 +6,32 @@
 //!
 //! 1. **Classification** ([`super::classifier`]): a linear classifier on the neighbour
 //!    count and the normalised distance to the neighbours' centre of mass marks the
-//!    candidate surface particles. Everything below runs on candidates only.
-//! 2. **Monte Carlo coverage**: `samples` Halton points on the sphere of radius
-//!    `R = sample_radius h` around the particle; a point is covered when it lies within
-//!    `r_c = cover_radius h` of a neighbour. The uncovered fraction `u_i` and the mean of
-//!    the uncovered directions `m_i` (pointing out of the fluid) are recorded. A candidate
-//!    with `u_i = 0` is interior after all and gets no force.
-//! 3. **Normal**: `n_i = normalise(sum_j W(r_ij) m_j)` over surface neighbours, repeated
-//!    `normal_smoothing` times on the result.
-//! 4. **Curvature**: a sphere of radius `R` centred on a surface of mean curvature
-//!    `kappa` (sum of the principal curvatures) is uncovered over
-//!    `u = u_flat + kappa / G` of its area (`u_flat` for a plane). So
-//!    `kappa_i = G (u_i - u_flat)`, `G = curvature_gain / h`, then
-//!    `curvature_smoothing` passes of the Shepard average `sum_j W kappa_j / sum_j W`
-//!    over surface neighbours.
-//! 5. **Force** (continuum surface force on a one-particle layer): a surface particle
-//!    carries the area `A_i = V_i^(2/3)`, so its force is `F = -sigma kappa A n` and the
-//!    force density is `f_i = -force_scale sigma kappa_i n_i / V_i^(1/3)`.
+//!    candidate surface particles. The Monte Carlo stage runs on candidates only.
+//! 2. **Monte Carlo coverage** ([`Coverage::ColorField`], the default): the candidate is
+//!    moved along its outward colour-gradient normal onto the level set
+//!    `c = color_level` of the colour field `c(p) = sum_j V_j W(p - x_j)` (poly6, Newton
+//!    steps, at most `h / 2`; a candidate farther from it is interior after all), and
+//!    `samples` Halton points on the sphere of radius `R = sample_radius h` around that
+//!    surface point are tested: a point is covered where `c > color_level`. The
+//!    uncovered fraction `u_i` and the mean uncovered direction `m_i` are recorded.
+//! 3. **Curvature**: a sphere of radius `R` centred on a spherical surface of mean
+//!    curvature `kappa` (sum of the principal curvatures) lies outside it over exactly
+//!    `u = 1/2 + R kappa / 8` of its area, so `kappa_i = (8 / R)(u_i - 1/2)`: no
+//!    calibration. `curvature_smoothing` Shepard passes `sum_j W kappa_j / sum_j W` over
+//!    the surface neighbours, then one more pass carries the curvature to every particle
+//!    with a surface neighbour.
+//! 4. **Normal**: `n_i = normalise(sum_j W(r_ij) m_j)` over the surface neighbours.
+//! 5. **Force** (continuum surface force): `f_i = -force_scale sigma delta_gain kappa_i
+//!    |grad c_i| n_i` on every particle that carries a curvature, `|grad c|` being the
+//!    smoothed surface delta.
+//!
+//! The paper's own test ([`Coverage::Balls`]: the sphere centred on the particle, a
+//! point covered within `r_c = cover_radius h` of a neighbour, `kappa = G (u - u_flat)`
+//! with calibrated `flat_fraction` and `curvature_gain`, force on the candidates only,
+//! `normal_smoothing` passes) is kept for comparison. It measures the particle's depth
+//! under the surface and the spacing of its neighbours more than the curvature: on the
+//! lattice drop stretched along z it gives the tips a lower curvature than the equator
+//! (docs/surface-tension.md), and the oscillating drop does not ring with it.
 //!
 //! Sampling is deterministic: the Halton block of a particle starts at an index hashed
 //! from `seed`, the step number and the bits of the particle's position (a quantity
@@ -51,19 +60,24 @@ pub struct Zorilla2020Params {
     pub classifier: LinearClassifier,
     /// Monte Carlo samples per surface particle (at most 1024). Default 64.
     pub samples: u32,
-    /// Radius of the sample sphere / `h`. Default 0.5.
+    /// Radius of the sample sphere / `h`. Default 1.25 (at most 2). The paper's test
+    /// ([`Coverage::Balls`]) was calibrated with 0.5.
     pub sample_radius: Real,
-    /// Radius of the ball a neighbour covers / `h`. Default 0.5. `sample_radius +
-    /// cover_radius` must not exceed 1 (the neighbour lists end at `h`).
+    /// Radius of the ball a neighbour covers / `h` ([`Coverage::Balls`] only). Default
+    /// 0.5. `sample_radius + cover_radius` must not exceed 2 (neighbours beyond `h` come
+    /// from the grid).
     pub cover_radius: Real,
-    /// Smoothing passes of the normal. Default 1.
+    /// Smoothing passes of the normal ([`Coverage::Balls`] only). Default 1.
     pub normal_smoothing: u32,
-    /// Smoothing passes of the curvature. Default 2.
+    /// Smoothing passes of the curvature over the surface particles. Default 2. With
+    /// [`Coverage::ColorField`] one more pass carries it to the particles within `h`.
     pub curvature_smoothing: u32,
-    /// Uncovered fraction of a flat surface, `u_flat`. Default 0.112 (calibrated, see
-    /// docs/surface-tension.md).
+    /// Uncovered fraction of a flat surface, `u_flat` ([`Coverage::Balls`] only).
+    /// Default 0.112 (calibrated for `sample_radius = cover_radius = 0.5`, see
+    /// docs/surface-tension.md); also the reference of the exposure weight.
     pub flat_fraction: Real,
-    /// Curvature gain `G h` (dimensionless). Default 25.0 (calibrated).
+    /// Curvature gain `G h` (dimensionless; [`Coverage::Balls`] only). Default 25.0
+    /// (calibrated with `flat_fraction`).
     pub curvature_gain: Real,
     /// Multiplier of the force. Default 1.
     pub force_scale: Real,
@@ -79,7 +93,8 @@ pub struct Zorilla2020Params {
     /// `h = 2 s`, s = 0.0125 and 0.00625 m; the particle layers end half a spacing inside
     /// the surface, so the sum misses the outer part of the jump of `c`).
     pub delta_gain: Real,
-    /// Cap of the exposure weight `u_i / u_flat` of a particle's area. Default 1.
+    /// Cap of the exposure weight `u_i / u_flat` of a particle's area
+    /// ([`Coverage::Balls`] only). Default 1 (it was 3 before the colour-field coverage).
     pub exposure_cap: Real,
     /// Seed of the sampling. Default 0.
     pub seed: u32,
@@ -458,9 +473,14 @@ fn surface_centred(
                     return (false, 0.0, 0.0, Vec3A::ZERO);
                 }
                 lanes.begin(radius, h, level);
+                // Only the neighbours within R + h of the sphere's centre reach a sample.
                 let shift = t * outward;
+                let sample_reach2 = (radius + h) * (radius + h);
                 for &(o, w) in raw.iter() {
-                    lanes.push(o - shift, w);
+                    let o = o - shift;
+                    if o.length_squared() < sample_reach2 {
+                        lanes.push(o, w);
+                    }
                 }
                 lanes.finish();
                 let start = sample_start(params.seed, input.step, x_i, samples);
