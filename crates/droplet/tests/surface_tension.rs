@@ -223,7 +223,8 @@ fn a_zero_gravity_cube_rounds_with_the_classified_method() {
     eprintln!("cube -> ball: asphericity {a0:.4} -> {a1:.4}, centre of mass drift {drift:.2e} m");
     assert!(a0 > 0.1, "{a0}");
     // The viscous-capillary time mu L / sigma = 10 Pa s x 0.16 m / 1 N/m = 1.6 s: after
-    // 1.5 s the asphericity must have dropped by 35 % (measured: 0.102 -> 0.057). The
+    // 1.5 s the asphericity must have dropped by 35 % (measured: 0.102 -> 0.057 with the
+    // particle-centred ball test, 0.102 -> 0.015 with the colour-field coverage). The
     // colour field rounds faster (0.038 at 1 s) because its curvature is biased high at
     // corners and edges, see docs/surface-tension.md.
     assert!(a1 < 0.65 * a0, "asphericity {a0:.4} -> {a1:.4}");
