@@ -62,22 +62,10 @@ fn main() {
                     sim.velocities().to_vec(),
                 )
                 .expect("builds");
-                let vol: Vec<f32> = fresh
-                    .densities()
-                    .iter()
-                    .map(|&r| params.particle_mass / r)
-                    .collect();
                 let input = SurfaceInput {
-                    positions: fresh.positions(),
-                    densities: fresh.densities(),
-                    volumes: &vol,
-                    neighbours: fresh.neighbour_lists(),
-                    support_radius: params.support_radius,
-                    particle_mass: params.particle_mass,
-                    surface_tension: params.surface_tension,
                     step: sim.step_count(),
                     boundary: None,
-                    grid: Some(fresh.grid()),
+                    ..fresh.surface_input()
                 };
                 let (d, t) = zorilla2020::compute_timed(&input, &params.zorilla2020);
                 let surface = d.uncovered.iter().filter(|&&u| u > 0.0).count();

@@ -213,23 +213,10 @@ fn rest(s: &Scene, x: Vec<Vec3A>, duration: f64) {
 
 /// The stage's input on a freshly built state (its neighbour lists match the positions).
 fn with_input<T>(sim: &Simulation, step: u64, f: impl FnOnce(&SurfaceInput) -> T) -> T {
-    let p = sim.params;
-    let vol: Vec<f32> = sim
-        .densities()
-        .iter()
-        .map(|&r| p.particle_mass / r)
-        .collect();
     let input = SurfaceInput {
-        positions: sim.positions(),
-        densities: sim.densities(),
-        volumes: &vol,
-        neighbours: sim.neighbour_lists(),
-        support_radius: p.support_radius,
-        particle_mass: p.particle_mass,
-        surface_tension: p.surface_tension,
         step,
         boundary: None,
-        grid: Some(sim.grid()),
+        ..sim.surface_input()
     };
     f(&input)
 }

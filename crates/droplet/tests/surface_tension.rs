@@ -122,22 +122,6 @@ fn only_surface_particles_get_a_force_and_it_points_inwards() {
     let p = sim.params;
     let x = sim.positions();
     let c = x.iter().fold(Vec3A::ZERO, |a, &q| a + q) / n as f32;
-    let input = SurfaceInput {
-        positions: x,
-        densities: sim.densities(),
-        volumes: &sim
-            .densities()
-            .iter()
-            .map(|&r| p.particle_mass / r)
-            .collect::<Vec<_>>(),
-        neighbours: sim.neighbour_lists(),
-        support_radius: p.support_radius,
-        particle_mass: p.particle_mass,
-        surface_tension: p.surface_tension,
-        step: sim.step_count(),
-        boundary: None,
-        grid: None,
-    };
     // The neighbour lists are from before the last move; recompute on a fresh state.
     let fresh = Simulation::new(
         p,
@@ -147,18 +131,9 @@ fn only_surface_particles_get_a_force_and_it_points_inwards() {
         sim.velocities().to_vec(),
     )
     .expect("one velocity per position");
-    let vol: Vec<f32> = fresh
-        .densities()
-        .iter()
-        .map(|&r| p.particle_mass / r)
-        .collect();
     let input = SurfaceInput {
-        positions: fresh.positions(),
-        densities: fresh.densities(),
-        volumes: &vol,
-        neighbours: fresh.neighbour_lists(),
-        grid: Some(fresh.grid()),
-        ..input
+        step: sim.step_count(),
+        ..fresh.surface_input()
     };
     let mut force = vec![Vec3A::ZERO; n];
     let mut flags = vec![0u8; n];

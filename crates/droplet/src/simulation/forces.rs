@@ -41,7 +41,7 @@ impl Simulation {
                     self.params.rest_density,
                     threshold,
                 );
-                self.force_pass(&term, SurfaceSource::FusedAndStage);
+                self.force_pass(&term, SurfaceSource::Fused);
                 if let SurfaceModel::FusedPairwise(pass) = &mut self.surface.model {
                     pass.normals = normals;
                 }
@@ -78,40 +78,17 @@ impl Simulation {
                 for (k, (a, flag)) in acc.iter_mut().zip(flags.iter_mut()).enumerate() {
                     let i = c * CHUNK + k;
                     let list = &lists.slots[lists.starts[k] as usize..lists.starts[k + 1] as usize];
-                    *a = match surface {
-                        SurfaceSource::Stage => {
-                            ctx.acceleration(i, list, x, v, pressure, volume, density, term, None)
-                                + surface_force[i] / density[i]
-                        }
-                        SurfaceSource::Fused => ctx.acceleration(
-                            i,
-                            list,
-                            x,
-                            v,
-                            pressure,
-                            volume,
-                            density,
-                            term,
-                            Some(flag),
-                        ),
-                        SurfaceSource::FusedAndStage => {
-                            let a = ctx.acceleration(
-                                i,
-                                list,
-                                x,
-                                v,
-                                pressure,
-                                volume,
-                                density,
-                                term,
-                                Some(flag),
-                            );
-                            match surface_force.get(i) {
-                                Some(f) => a + *f / density[i],
-                                None => a,
-                            }
-                        }
+                    // The fused term sets the flag; a stage set it before.
+                    let fused_flag = match surface {
+                        SurfaceSource::Stage => None,
+                        SurfaceSource::Fused => Some(flag),
                     };
+                    *a = ctx
+                        .acceleration(i, list, x, v, pressure, volume, density, term, fused_flag);
+                    // A stage's force density (or akinci2013's adhesion), where there is one.
+                    if let Some(f) = surface_force.get(i) {
+                        *a += *f / density[i];
+                    }
                     if let Some(b) = boundary {
                         let near = &lists.boundary_slots[lists.boundary_starts[k] as usize
                             ..lists.boundary_starts[k + 1] as usize];
@@ -166,13 +143,11 @@ const V_IHMSEN: u8 = 2;
 /// Where the force pass takes the surface force from.
 #[derive(Clone, Copy, Debug)]
 enum SurfaceSource {
-    /// The fused term (it sets the surface flags).
+    /// The fused term (it sets the surface flags), plus the surface force density where
+    /// the method left one (akinci2013's adhesion; empty otherwise).
     Fused,
     /// The surface stage's force density (the stage set the flags).
     Stage,
-    /// The fused term (it sets the flags) and, where the surface force is not empty, that
-    /// force density too (akinci2013's adhesion).
-    FusedAndStage,
 }
 
 /// The equation of state of Müller 2003, eq. (12): $p = k(\rho - \rho_0)$.

@@ -609,10 +609,53 @@ impl Simulation {
             self.surface = ChosenSurfaceMethod::new(self.params.surface_tension_method);
         }
         let n = self.len();
-        let p = &mut self.particles;
-        p.surface_flag.resize(n, 0);
+        // Out of `self` while the input borrows it, then back.
+        let mut model = std::mem::replace(&mut self.surface.model, SurfaceModel::Fused);
+        let mut force = std::mem::take(&mut self.particles.surface_force);
+        let mut flag = std::mem::take(&mut self.particles.surface_flag);
+        flag.resize(n, 0);
         let sigma = self.params.surface_tension;
-        let input = SurfaceInput {
+        let input = self.surface_input();
+        match &mut model {
+            SurfaceModel::Stage(stage) => {
+                force.resize(n, Vec3A::ZERO);
+                if sigma <= 0.0 {
+                    force.fill(Vec3A::ZERO);
+                    flag.fill(0);
+                } else {
+                    let settings = SurfaceSettings {
+                        threshold: self.params.surface_threshold,
+                        rest_density: self.params.rest_density,
+                        adhesion: self.params.adhesion,
+                        zorilla2020: &self.params.zorilla2020,
+                    };
+                    stage.compute(&input, &settings, &mut force, &mut flag);
+                }
+            }
+            // The normals (and the adhesion, into the surface force) for the force pass.
+            SurfaceModel::FusedPairwise(pass) if sigma > 0.0 => pass.prepare(
+                &input,
+                &crate::surface::akinci2013::Akinci2013Params {
+                    adhesion: self.params.adhesion,
+                },
+                self.params.rest_density,
+                &mut force,
+            ),
+            // Fused into the force pass, or off.
+            SurfaceModel::FusedPairwise(_) | SurfaceModel::Fused => force.clear(),
+        }
+        self.surface.model = model;
+        self.particles.surface_force = force;
+        self.particles.surface_flag = flag;
+    }
+
+    /// What a surface-tension method reads of the current state ([`SurfaceInput`]): valid
+    /// after the density pass (positions, densities, volumes and neighbour lists of the
+    /// same slots), as [`Simulation::compute_surface_forces`] and the tools that re-run a
+    /// method on a state use it.
+    pub fn surface_input(&self) -> SurfaceInput<'_> {
+        let p = &self.particles;
+        SurfaceInput {
             positions: &p.x,
             densities: &p.density,
             volumes: &p.volume,
@@ -623,35 +666,6 @@ impl Simulation {
             step: self.step,
             boundary: self.boundary.as_deref(),
             grid: Some(&self.grid),
-        };
-        match &mut self.surface.model {
-            SurfaceModel::Stage(stage) => {
-                p.surface_force.resize(n, Vec3A::ZERO);
-                let (force, flag) = (&mut p.surface_force, &mut p.surface_flag);
-                if sigma <= 0.0 {
-                    force.fill(Vec3A::ZERO);
-                    flag.fill(0);
-                    return;
-                }
-                let settings = SurfaceSettings {
-                    threshold: self.params.surface_threshold,
-                    rest_density: self.params.rest_density,
-                    adhesion: self.params.adhesion,
-                    zorilla2020: &self.params.zorilla2020,
-                };
-                stage.compute(&input, &settings, force, flag);
-            }
-            // The normals (and the adhesion, into the surface force) for the force pass.
-            SurfaceModel::FusedPairwise(pass) if sigma > 0.0 => pass.prepare(
-                &input,
-                &crate::surface::akinci2013::Akinci2013Params {
-                    adhesion: self.params.adhesion,
-                },
-                self.params.rest_density,
-                &mut p.surface_force,
-            ),
-            // Fused into the force pass, or off.
-            SurfaceModel::FusedPairwise(_) | SurfaceModel::Fused => p.surface_force.clear(),
         }
     }
 }
