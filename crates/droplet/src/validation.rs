@@ -214,14 +214,14 @@ pub fn known_deviation(
         }
         ("oscillating_drop", "muller2003", _) => {
             "With Akinci et al. 2013 calibrated to its measured surface stress (2026-12-18) the \
-             quick drop first crosses zero at 1.30 s and its period reads 2.60 s (Rayleigh 1.11 \
+             quick drop first crosses zero at 1.30 s and its period reads 2.54 s (Rayleigh 1.11 \
              and 2.22 s). The seed's pressure force has an extra p_i sum_j V_j grad W_ij term, a \
              surface force proportional to the pressure, and Akinci's cohesion keeps the interior \
              at a few hundred pascal, so that term is large here (docs/surface-tension.md)."
         }
         ("oscillating_drop", "wcsph", _) => {
             "With Akinci et al. 2013 calibrated to its measured surface stress (gamma = sigma / \
-             (2.93 e), 2026-12-18) the quick WCSPH drop rings at Rayleigh's period (2.19 s), but \
+             (2.93 e), 2026-12-18) the quick WCSPH drop rings for two periods at 2.10 s (Rayleigh 2.22 s), but \
              its first half swing is slow (first crossing 1.50 s against 1.11 s): it swings 1.2 x \
              past the linear amplitude. At the full resolution it crossed zero twice (1.44, 2.52 s) \
              and then stayed oblate, and the smaller the swing the faster it rings: a stiffness \
@@ -671,7 +671,8 @@ pub fn oscillating_drop(
     backend: BuildBackend,
 ) -> CaseReport {
     let (spacing, periods) = match resolution {
-        Resolution::Quick => (0.0125, 1.25),
+        // Two periods and a quarter: four zero crossings when the drop rings.
+        Resolution::Quick => (0.0125, 2.25),
         Resolution::Full => (0.00625, 2.5),
     };
     let (radius, sigma, rho): (f64, f64, f64) = (0.1, 1.0, 1000.0);

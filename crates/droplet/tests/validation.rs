@@ -66,6 +66,42 @@ fn the_seed_solver_rounds_the_zero_gravity_cube() {
     assert!(r.passed(), "{:?}", r.metrics);
 }
 
+/// Issue #14 item 3 for akinci2013 at the quick resolution: the WCSPH drop rings for two
+/// periods (four zero crossings of its deformation) at Rayleigh's period within 10 %
+/// (measured 2.19 s against 2.22 s). Its first half swing is slower (1.50 s against
+/// 1.11 s) and the full resolution misses: docs/surface-tension.md.
+#[test]
+fn the_wcsph_drop_rings_at_rayleighs_period() {
+    let r = run_case(
+        "oscillating_drop",
+        PressureSolver::Wcsph,
+        Resolution::Quick,
+        WallModel::Particles,
+        &cpu(Threads::PerCore),
+    )
+    .expect("known case");
+    assert!(r.failure.is_none(), "{:?}", r.failure);
+    let series = &r.series[0].simulated;
+    let crossings = series
+        .windows(2)
+        .filter(|w| (w[0].1 > 0.0) != (w[1].1 > 0.0))
+        .count();
+    let period = r
+        .metrics
+        .iter()
+        .find(|m| m.name.starts_with("mode-2 period"))
+        .expect("period metric");
+    eprintln!(
+        "{crossings} zero crossings, period {:.3} s against {:?} s",
+        period.value, period.reference
+    );
+    assert!(
+        crossings >= 4,
+        "{crossings} zero crossings: fewer than two periods"
+    );
+    assert_eq!(period.passed(), Some(true), "{period:?}");
+}
+
 #[test]
 fn wcsph_and_dfsph_dam_break_fronts_follow_martin_and_moyce() {
     // Target: surge front within 10 % of Martin & Moyce (1952) for T <= 2.5, in a slab
