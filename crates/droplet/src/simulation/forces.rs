@@ -12,7 +12,6 @@ use crate::kernel::{CubicSpline, Poly6, Spiky, Viscosity};
 use crate::neighbours::CHUNK;
 use crate::solver::PressureForce;
 use crate::surface::SurfaceModel;
-use crate::surface::akinci2013::AkinciTerm;
 use crate::surface::color_field::ColorFieldTerm;
 use crate::viscosity;
 use glam::Vec3A;
@@ -25,32 +24,28 @@ impl Simulation {
     pub fn compute_accelerations(&mut self) {
         let h = self.params.support_radius;
         let (sigma, threshold) = (self.params.surface_tension, self.params.surface_threshold);
-        match &mut self.surface.model {
+        // Out of `self` while the force pass borrows it, then back.
+        let model = std::mem::replace(&mut self.surface.model, SurfaceModel::Fused);
+        match &model {
             SurfaceModel::Fused if sigma > 0.0 => self.force_pass(
                 &ColorFieldTerm::new(h, sigma, threshold),
                 SurfaceSource::Fused,
             ),
-            SurfaceModel::FusedPairwise(pass) if sigma > 0.0 => {
-                // Out of `self` while the force pass borrows it, then back.
-                let normals = std::mem::take(&mut pass.normals);
-                let term = AkinciTerm::new(
-                    &normals,
-                    sigma,
+            SurfaceModel::FusedPairwise(pass) if sigma > 0.0 => self.force_pass(
+                &pass.term(
                     h,
                     self.params.particle_mass,
                     self.params.rest_density,
                     threshold,
-                );
-                self.force_pass(&term, SurfaceSource::Fused);
-                if let SurfaceModel::FusedPairwise(pass) = &mut self.surface.model {
-                    pass.normals = normals;
-                }
-            }
+                ),
+                SurfaceSource::Fused,
+            ),
             SurfaceModel::Fused | SurfaceModel::FusedPairwise(_) => {
                 self.force_pass(&NoTerm, SurfaceSource::Fused)
             }
             SurfaceModel::Stage(_) => self.force_pass(&NoTerm, SurfaceSource::Stage),
         }
+        self.surface.model = model;
     }
 
     /// The force pass with the fused term `term`; `surface` says where the surface force

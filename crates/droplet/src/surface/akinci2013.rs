@@ -18,14 +18,13 @@
 //! Each pair's two terms are computed from the same operands in each particle's pass
 //! (gathers over the density pass's lists), so they cancel exactly and the total momentum
 //! moves only by the rounding of the sums. The normals take a SIMD pass of their own
-//! ([`scaled_normals`]); the pair terms are summed in the force pass's SIMD lanes
+//! ([`super::color_field::color_gradients`] times $h$); the pair terms are summed in the force pass's SIMD lanes
 //! ([`AkinciTerm`], a [`PairTerm`]), which flags the particles whose colour-field normal is
 //! longer than the threshold (for display; the forces act on every particle).
 
 use super::SurfaceInput;
 use crate::Real;
-use crate::block::{LANES, LanePair, PairTerm, gather_lanes, gather_scalars};
-use crate::kernel::Poly6;
+use crate::block::{LanePair, PairTerm, gather_lanes};
 use glam::Vec3A;
 use rayon::prelude::*;
 use wide::f32x4;
@@ -168,6 +167,8 @@ pub fn cohesion_surface_energy(mass: Real, rest_density: Real, h: Real) -> Real 
 pub struct Akinci2013Pass {
     /// Akinci's normals $h n_i$ per slot (dimensionless), from the last [`Self::prepare`].
     pub normals: Vec<Vec3A>,
+    /// $\gamma$ of the last [`Self::prepare`] ([`akinci_gamma`]).
+    pub gamma: Real,
 }
 
 impl Akinci2013Pass {
@@ -181,67 +182,30 @@ impl Akinci2013Pass {
         rest_density: Real,
         adhesion: &mut Vec<Vec3A>,
     ) {
-        scaled_normals(input, &mut self.normals);
-        let gamma = akinci_gamma(
+        super::color_field::color_gradients(input, input.support_radius, &mut self.normals);
+        self.gamma = akinci_gamma(
             input.surface_tension,
             input.particle_mass,
             rest_density,
             input.support_radius,
         );
-        let beta = params.adhesion * gamma;
+        let beta = params.adhesion * self.gamma;
         match input.boundary {
             Some(b) if beta > 0.0 => adhesion_forces(input, b, beta, rest_density, adhesion),
             _ => adhesion.clear(),
         }
     }
 
+    /// The force pass's term on the state of the last [`Self::prepare`], for support radius
+    /// `h`, particle mass, rest density and the surface threshold (1/m).
+    pub fn term(&self, h: Real, mass: Real, rest_density: Real, threshold: Real) -> AkinciTerm<'_> {
+        AkinciTerm::new(&self.normals, self.gamma, h, mass, rest_density, threshold)
+    }
+
     /// Heap memory held between steps (bytes).
     pub fn heap_bytes(&self) -> usize {
         16 * self.normals.capacity()
     }
-}
-
-/// Akinci's normals $h n_i = h \sum_j V_j \nabla W_{poly6}(x_i - x_j)$ of every slot, summed
-/// in SIMD lanes over the density pass's lists (in list order; lanes reduced in a fixed
-/// order, so the result does not depend on the thread count).
-pub fn scaled_normals(input: &SurfaceInput, normals: &mut Vec<Vec3A>) {
-    let (x, volume) = (input.positions, input.volumes);
-    let h = input.support_radius;
-    let h2 = f32x4::splat(h * h);
-    // poly6's gradient is gradient_norm q^2 x_ij, q = h^2 - r^2.
-    let factor = h * Poly6::new(h).gradient_norm();
-    let lane = f32x4::from(std::array::from_fn::<Real, LANES, _>(|l| l as Real));
-    normals.resize(x.len(), Vec3A::ZERO);
-    normals
-        .par_iter_mut()
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, n)| {
-            let x_i = x[i];
-            let (xi, yi, zi) = (
-                f32x4::splat(x_i.x),
-                f32x4::splat(x_i.y),
-                f32x4::splat(x_i.z),
-            );
-            let mut acc = [f32x4::ZERO; 3];
-            for chunk in input.neighbours.of(i).chunks(LANES) {
-                let j: [usize; LANES] =
-                    std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(chunk[0]) as usize);
-                let live = lane.simd_lt(f32x4::splat(chunk.len() as Real));
-                let [xj, yj, zj] = gather_lanes(x, &j);
-                let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
-                let q = (h2 - (dx * dx + dy * dy + dz * dz)).fast_max(f32x4::ZERO);
-                let w = (gather_scalars(volume, &j) * q * q) & live;
-                acc[0] += w * dx;
-                acc[1] += w * dy;
-                acc[2] += w * dz;
-            }
-            *n = Vec3A::new(
-                acc[0].reduce_add(),
-                acc[1].reduce_add(),
-                acc[2].reduce_add(),
-            ) * factor;
-        });
 }
 
 /// The adhesion force density towards the boundary particles,
@@ -282,7 +246,7 @@ fn adhesion_forces(
 /// compute its terms from the same operands, so they cancel exactly.
 #[derive(Clone, Copy, Debug)]
 pub struct AkinciTerm<'a> {
-    /// $h n$ per slot ([`scaled_normals`]).
+    /// $h n$ per slot ([`super::color_field::color_gradients`] times $h$).
     normals: &'a [Vec3A],
     h: f32x4,
     half_h: f32x4,
@@ -300,11 +264,12 @@ pub struct AkinciTerm<'a> {
 }
 
 impl<'a> AkinciTerm<'a> {
-    /// The term for surface tension `sigma` (N/m), the normals of [`scaled_normals`],
-    /// support radius `h`, particle mass, rest density and the surface threshold (1/m).
+    /// The term for the normals $h n$ ([`super::color_field::color_gradients`] times $h$), the cohesion coefficient `gamma`
+    /// ([`akinci_gamma`]), support radius `h`, particle mass, rest density and the surface
+    /// threshold (1/m).
     pub fn new(
         normals: &'a [Vec3A],
-        sigma: Real,
+        gamma: Real,
         h: Real,
         mass: Real,
         rest_density: Real,
@@ -320,7 +285,7 @@ impl<'a> AkinciTerm<'a> {
             offset: f32x4::splat(offset),
             two_rho0: f32x4::splat(2.0 * rest_density),
             mass: f32x4::splat(mass),
-            scale: -akinci_gamma(sigma, mass, rest_density, h),
+            scale: -gamma,
             threshold2: (threshold * h) * (threshold * h),
         }
     }

@@ -2,11 +2,16 @@
 //! fused into the force pass: its sums share the pass's loop over the neighbours and its
 //! `q = h^2 - r^2`, so it costs four accumulators, not a pass of its own.
 
+use super::SurfaceInput;
 use crate::Real;
-use crate::block::{LanePair, PairTerm};
+use crate::block::{LANES, LanePair, PairTerm, gather_lanes, gather_scalars};
 use crate::kernel::Poly6;
 use glam::Vec3A;
+use rayon::prelude::*;
 use wide::f32x4;
+
+/// Minimum particles per rayon task.
+const MIN_LEN: usize = 512;
 
 /// Colour-field surface force density, Müller 2003 eq. (19):
 /// $f^s = -\sigma \nabla^2 C \frac{n}{|n|}$, i.e. $\sigma \kappa n$ with
@@ -85,6 +90,50 @@ impl PairTerm for ColorFieldTerm {
         *flag = (f != Vec3A::ZERO) as u8;
         f
     }
+}
+
+/// The colour field's gradient $s \sum_j V_j \nabla W_{poly6}(x_i - x_j)$ (pointing into the
+/// fluid) of every slot, times `scale` (akinci2013's normals take $s = h$, zorilla2020's
+/// surface search 1), summed in SIMD lanes over the density pass's lists (in list order;
+/// lanes reduced in a fixed order, so the result does not depend on the thread count).
+pub fn color_gradients(input: &SurfaceInput, scale: Real, normals: &mut Vec<Vec3A>) {
+    let (x, volume) = (input.positions, input.volumes);
+    let h = input.support_radius;
+    let h2 = f32x4::splat(h * h);
+    // poly6's gradient is gradient_norm q^2 x_ij, q = h^2 - r^2.
+    let factor = scale * Poly6::new(h).gradient_norm();
+    let lane = f32x4::from(std::array::from_fn::<Real, LANES, _>(|l| l as Real));
+    normals.resize(x.len(), Vec3A::ZERO);
+    normals
+        .par_iter_mut()
+        .enumerate()
+        .with_min_len(MIN_LEN)
+        .for_each(|(i, n)| {
+            let x_i = x[i];
+            let (xi, yi, zi) = (
+                f32x4::splat(x_i.x),
+                f32x4::splat(x_i.y),
+                f32x4::splat(x_i.z),
+            );
+            let mut acc = [f32x4::ZERO; 3];
+            for chunk in input.neighbours.of(i).chunks(LANES) {
+                let j: [usize; LANES] =
+                    std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(chunk[0]) as usize);
+                let live = lane.simd_lt(f32x4::splat(chunk.len() as Real));
+                let [xj, yj, zj] = gather_lanes(x, &j);
+                let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
+                let q = (h2 - (dx * dx + dy * dy + dz * dz)).fast_max(f32x4::ZERO);
+                let w = (gather_scalars(volume, &j) * q * q) & live;
+                acc[0] += w * dx;
+                acc[1] += w * dy;
+                acc[2] += w * dz;
+            }
+            *n = Vec3A::new(
+                acc[0].reduce_add(),
+                acc[1].reduce_add(),
+                acc[2].reduce_add(),
+            ) * factor;
+        });
 }
 
 #[cfg(test)]

@@ -392,19 +392,8 @@ fn surface_centred(
     let reach = radius + h + max_shift;
     let volumes = input.volumes;
     // Colour gradient of every particle from its list (points into the fluid).
-    let color_gradient: Vec<Vec3A> = (0..n)
-        .into_par_iter()
-        .with_min_len(MIN_LEN)
-        .map(|i| {
-            let mut g = Vec3A::ZERO;
-            for j in lists.others(i) {
-                let x_ij = x[i] - x[j];
-                let q = (h2 - x_ij.length_squared()).max(0.0);
-                g += (-6.0 * norm * volumes[j] * q * q) * x_ij;
-            }
-            g
-        })
-        .collect();
+    let mut color_gradient = Vec::new();
+    super::color_field::color_gradients(input, 1.0, &mut color_gradient);
     let t_mc = std::time::Instant::now();
     // (surface, u, kappa, mean uncovered direction) per slot.
     let mc: Vec<(bool, Real, Real, Vec3A)> = (0..n)
