@@ -114,6 +114,16 @@ pub struct Summary {
     pub frames: u64,
     /// Steps whose time step was above the CFL bound.
     pub cfl_exceeded_steps: u64,
+    /// DFSPH's density-solve iterations per step, averaged over the run (absent with the
+    /// state-equation solvers).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub density_iterations_per_step: Option<f64>,
+    /// DFSPH's divergence-solve iterations per step, averaged over the run (absent with
+    /// the state-equation solvers).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub divergence_iterations_per_step: Option<f64>,
+    /// Wall time of each stage of the step, summed over the run (s).
+    pub stage_seconds: droplet::report::StageTimings,
     /// Fluid particles found inside obstacles and put back by the safety net, summed over
     /// the steps (0 when the boundary particles hold; docs/boundaries.md).
     pub boundary_corrections: u64,
@@ -534,6 +544,7 @@ pub(crate) fn run_scene(
     save(sim.as_ref(), &mut frames)?;
     let (mut max_density_error, mut max_speed, mut cfl_steps) = (0.0f32, 0.0f32, 0u64);
     let mut stepping = 0.0f64;
+    let (mut density_iterations, mut divergence_iterations) = (None::<u64>, None::<u64>);
     let mut status = "completed".to_string();
     let mut warned_cfl = false;
     let (mut corrections, mut warned_corrections, mut wall_clamps) = (0u64, false, 0u64);
@@ -564,6 +575,12 @@ pub(crate) fn run_scene(
             Ok(r) => {
                 max_density_error = max_density_error.max(r.max_density_error);
                 max_speed = max_speed.max(r.max_speed);
+                if let Some(s) = r.density_solve {
+                    *density_iterations.get_or_insert(0) += u64::from(s.iterations);
+                }
+                if let Some(s) = r.divergence_solve {
+                    *divergence_iterations.get_or_insert(0) += u64::from(s.iterations);
+                }
                 corrections += r.boundary_corrections as u64;
                 wall_clamps += r.wall_clamps as u64;
                 if r.boundary_corrections > 0 && !warned_corrections {
@@ -639,6 +656,9 @@ pub(crate) fn run_scene(
         particles_lost: sim.diagnostics().particles_outside,
         frames,
         cfl_exceeded_steps: cfl_steps,
+        density_iterations_per_step: density_iterations.map(|n| n as f64 / k.max(1) as f64),
+        divergence_iterations_per_step: divergence_iterations.map(|n| n as f64 / k.max(1) as f64),
+        stage_seconds: sim.timings(),
         boundary_corrections: corrections,
         wall_clamps,
         threads: sim.threads(),

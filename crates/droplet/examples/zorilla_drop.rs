@@ -12,6 +12,14 @@
 //! - `METHOD`: a `surface_tension_method` of scene files (`zorilla2020_conserving`, ...).
 //! - `SPACING`: particle spacing (m): 0.0125 is the validation's quick case, 0.00625 its
 //!   full one.
+//! - `DUMP_POSITIONS` (environment, `ring`): a file to write the initial positions to, one
+//!   `x y z` per line (for `peers/splishsplash/oscillating_drop.py`).
+//! - `SETTLE` (environment, `ring`): seconds to relax the ball at rest before the flow
+//!   starts (times are then counted from the start of the flow).
+//! - `SOLVER` (environment): the pressure solver, `wcsph` unless given; `VISCOSITY_KERNEL`:
+//!   the material's viscosity model, the solver's default unless given; `VISCOSITY`: the
+//!   dynamic viscosity (Pa s, 0.2 unless given); `MAX_DT`: the adaptive step's bound (s,
+//!   2e-3 unless given).
 //! - `TOML`: extra scene text appended to the scene, e.g. `"[zorilla2020]\nsamples = 128"`
 //!   (`\n` is read as a line break).
 
@@ -31,13 +39,18 @@ fn radius() -> f64 {
 fn scene(method: &str, spacing: f64, extra: &str) -> Scene {
     let text = format!(
         "version = 1\n[simulation]\nparticle_spacing = {spacing}\nsupport_radius = {}\ntime_step = 5e-4\n\
-         [material]\nrest_density = 1000.0\nstiffness = 100.0\nviscosity = 0.2\nsurface_tension = 1.0\n\
+         [material]\nrest_density = 1000.0\nstiffness = 100.0\nviscosity = {}\nsurface_tension = 1.0\n\
          surface_threshold = {}\nsurface_tension_method = \"{method}\"\n\
-         [solver]\npressure = \"wcsph\"\nsound_speed = 10.0\nmax_time_step = 2e-3\n\
+         {}[solver]\npressure = \"{}\"\nsound_speed = 10.0\nmax_time_step = {}\n\
          [container]\nsize = 0.6\n[gravity]\nmode = \"off\"\n\
          [[fluid]]\nshape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = {}\n{}\n",
         2.0 * spacing,
+        std::env::var("VISCOSITY").unwrap_or_else(|_| "0.2".into()),
         0.3 / (2.0 * spacing),
+        std::env::var("VISCOSITY_KERNEL")
+            .map_or(String::new(), |k| format!("viscosity_kernel = \"{k}\"\n")),
+        std::env::var("SOLVER").unwrap_or_else(|_| "wcsph".into()),
+        std::env::var("MAX_DT").unwrap_or_else(|_| "2e-3".into()),
         radius(),
         extra.replace("\\n", "\n")
     );
@@ -91,16 +104,61 @@ fn ring(s: &Scene, x: Vec<Vec3A>, duration: f64, period_ref: f64) {
         .iter()
         .map(|p| Vec3A::new(-p.x, -p.y, 2.0 * p.z) * 0.5)
         .collect();
-    let mut sim = build(s, x, v);
-    println!("# {} particles; t deformation(m^2)", sim.len());
+    if let Some(path) = std::env::var_os("DUMP_POSITIONS") {
+        // The initial lattice, for peers/splishsplash/oscillating_drop.py.
+        let text: String = x
+            .iter()
+            .map(|p| format!("{} {} {}\n", p.x, p.y, p.z))
+            .collect();
+        std::fs::write(&path, text).expect("DUMP_POSITIONS writable");
+    }
+    let settle: f64 = std::env::var("SETTLE").map_or(0.0, |t| t.parse().expect("SETTLE"));
+    let mut sim = if settle > 0.0 {
+        // Relax the lattice ball at rest first (its surface layer rearranges under the
+        // surface tension), then start the same mode-2 flow about the centre of mass.
+        let mut sim = build(s, x, vec![Vec3A::ZERO; v.len()]);
+        while sim.time() < settle - 1e-9 {
+            sim.step().expect("no blow-up");
+        }
+        let c = centre(sim.positions());
+        let v: Vec<Vec3A> = sim
+            .positions()
+            .iter()
+            .zip(sim.velocities())
+            .map(|(p, v)| {
+                let d = *p - c;
+                *v + Vec3A::new(-d.x, -d.y, 2.0 * d.z) * 0.5
+            })
+            .collect();
+        sim.set_velocities(&v).expect("same length");
+        println!(
+            "# settled {settle} s at rest: deformation {:.3e} m^2; times below from the start of the flow",
+            deformation(sim.positions())
+        );
+        sim
+    } else {
+        build(s, x, v)
+    };
+    let p = &sim.params;
+    println!(
+        "# {} particles; akinci2013 gamma {:.6e} for sigma 1 N/m (h {} m); t deformation(m^2)",
+        sim.len(),
+        droplet::surface::akinci2013::akinci_gamma(
+            1.0,
+            p.particle_mass,
+            p.rest_density,
+            p.support_radius
+        ),
+        p.support_radius
+    );
     let mut series = vec![(0.0, deformation(sim.positions()))];
     let mut next = 0.05;
     let wall = std::time::Instant::now();
-    while sim.time() < duration {
+    while sim.time() - settle < duration {
         sim.step().expect("no blow-up");
         let d = deformation(sim.positions());
-        series.push((sim.time(), d));
-        if sim.time() >= next - 1e-9 {
+        series.push((sim.time() - settle, d));
+        if sim.time() - settle >= next - 1e-9 {
             next += 0.05;
             if std::env::var_os("BANDS").is_some()
                 && ((sim.time() * 20.0).round() as u64).is_multiple_of(4)
@@ -142,7 +200,7 @@ fn ring(s: &Scene, x: Vec<Vec3A>, duration: f64, period_ref: f64) {
                     1.0 / b + b / (a * a)
                 );
             }
-            println!("{:.3} {:.4e}", sim.time(), d);
+            println!("{:.3} {:.4e}", sim.time() - settle, d);
         }
     }
     let mut crossings = Vec::new();

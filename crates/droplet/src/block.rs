@@ -202,6 +202,54 @@ impl CellBlock {
         sum
     }
 
+    /// For a point `x_i` and a block of weighted particles (boundary particles with their
+    /// volumes): returns $\sum_k w_k\,$`shape`$(r_k^2)$ over the candidates with
+    /// $r_k < h$ and appends their slots to `out`, in block order. The neighbours are found
+    /// by the same SIMD pass as [`CellBlock::poly6_sum_and_neighbours`]; the weighted sum then
+    /// runs over those found, four at a time (`positions` and `weights` by slot).
+    /// `shape` must vanish at $r^2 \ge h^2$ only where no candidate lies, since it is
+    /// evaluated on the neighbours found and on padding lanes of weight zero.
+    #[inline]
+    pub fn weighted_sum_and_neighbours(
+        &mut self,
+        x_i: Vec3A,
+        h2: Real,
+        (positions, weights): (&[Vec3A], &[Real]),
+        out: &mut Vec<u32>,
+        shape: impl Fn(wide::f32x4) -> wide::f32x4,
+    ) -> Real {
+        use wide::f32x4;
+        let before = out.len();
+        self.sum_and_neighbours(x_i, h2, out, |_| f32x4::ZERO);
+        let found = &out[before..];
+        let (xi, yi, zi) = (
+            f32x4::splat(x_i.x),
+            f32x4::splat(x_i.y),
+            f32x4::splat(x_i.z),
+        );
+        let mut acc = f32x4::ZERO;
+        let whole = found.chunks_exact(LANES);
+        let rest = whole.remainder();
+        for four in whole {
+            let j: [usize; LANES] = std::array::from_fn(|l| four[l] as usize);
+            let [xj, yj, zj] = gather_lanes(positions, &j);
+            let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
+            acc += gather_scalars(weights, &j) * shape(dx * dx + dy * dy + dz * dz);
+        }
+        let mut sum = acc.reduce_add();
+        if !rest.is_empty() {
+            let (r2, w): ([Real; LANES], [Real; LANES]) = (
+                std::array::from_fn(|l| {
+                    rest.get(l)
+                        .map_or(0.0, |&k| (x_i - positions[k as usize]).length_squared())
+                }),
+                std::array::from_fn(|l| rest.get(l).map_or(0.0, |&k| weights[k as usize])),
+            );
+            sum += (f32x4::from(w) * shape(f32x4::from(r2))).reduce_add();
+        }
+        sum
+    }
+
     /// The shared body: `weight(r2)` per lane (zero beyond the support).
     #[inline(always)]
     fn sum_and_neighbours(
@@ -375,6 +423,44 @@ mod tests {
                 .sum::<usize>();
         }
         (blocks, all_27)
+    }
+
+    #[test]
+    fn weighted_sums_over_another_grid_match_the_pair_by_pair_sum() {
+        // Query points that are not the grid's particles (fluid against boundary
+        // particles), some outside the grid's bounds: the block of `bin_at` finds every
+        // particle within h in slot order, and the weighted sum over them.
+        let h = 0.08;
+        let (grid, solids) = sorted_points(7, 2000, 0.6, h);
+        let mut next = lcg(12345);
+        let weights: Vec<Real> = (0..solids.len()).map(|_| 0.5 + next()).collect();
+        let queries = random_points(500, 3, 0.8);
+        let mut block = CellBlock::default();
+        let shape = |r2: wide::f32x4| {
+            let d = (wide::f32x4::splat(h * h) - r2).fast_max(wide::f32x4::ZERO);
+            d * d * d
+        };
+        for x in queries.iter().map(|&q| q - Vec3A::splat(0.1)) {
+            block.load(&grid, &solids, grid.bin_at(x));
+            let mut list = Vec::new();
+            let sum =
+                block.weighted_sum_and_neighbours(x, h * h, (&solids, &weights), &mut list, shape)
+                    as f64;
+            let mut reference = Vec::new();
+            grid.for_each_neighbour(&solids, x, |k, _, _| reference.push(k as u32));
+            assert_eq!(list, reference, "query at {x}");
+            let expected: f64 = reference
+                .iter()
+                .map(|&k| {
+                    let r2 = (x - solids[k as usize]).length_squared() as f64;
+                    weights[k as usize] as f64 * ((h * h) as f64 - r2).powi(3)
+                })
+                .sum();
+            assert!(
+                (sum - expected).abs() <= 1e-5 * expected.max(1e-12),
+                "{sum} vs {expected}"
+            );
+        }
     }
 
     #[test]

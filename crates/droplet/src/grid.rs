@@ -195,6 +195,15 @@ impl Grid {
         2 * (c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2])) + upper
     }
 
+    /// Bin (`2 * cell + half`) of any point, clamped to the grid as for the particles
+    /// (a point outside the grid gets the edge bin whose pruned neighbourhood still holds
+    /// every particle within the support radius of it): for [`crate::block::CellBlock::load`]
+    /// with a point that is not one of this grid's particles.
+    #[inline(always)]
+    pub fn bin_at(&self, p: Vec3A) -> u32 {
+        self.bin_index(p)
+    }
+
     /// The (up to) 9 slot ranges covering the 27 cells around the cell of `x`.
     /// Ranges may be empty. Valid after the arrays were reordered with the permutation.
     #[inline(always)]

@@ -283,6 +283,12 @@ impl BoundaryParticles {
         }
     }
 
+    /// The neighbour-search grid of the boundary particles (slot order of
+    /// [`BoundaryParticles::positions`]).
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
     /// Heap bytes held.
     pub fn heap_bytes(&self) -> usize {
         16 * (self.local.capacity() + self.x.capacity() + self.v.capacity())
