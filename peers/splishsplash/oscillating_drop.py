@@ -20,7 +20,8 @@ radius, where each is alone (no neighbour, no force).
 Prints one JSON line per sample (every --every s): t and the deformation
 <z^2> - (<x^2> + <y^2>) / 2 about the centre of mass (m^2), the centre of mass and the
 r.m.s. speed; then a summary line ("summary": true) with the zero crossings of the
-deformation and the period from them (twice their mean spacing), against Rayleigh's
+deformation above the noise floor of `droplet validate` (and all of them) and the period
+from them (twice their mean spacing), against Rayleigh's
 T = 2 pi / sqrt(8 sigma / (rho R^3)) for --sigma.
 
 Run with LD_PRELOAD=/lib/x86_64-linux-gnu/libGLdispatch.so.0 (see run.py); threads:
@@ -83,8 +84,37 @@ def make_scene(blocks, spacing, method, gamma, nu, dt):
     if method == "dfsph":
         config["DFSPH"] = dict(common.DFSPH_SETTINGS)
     else:
-        config["WCSPH"] = {"stiffness": 50000.0, "exponent": 7}
+        # Tait with Droplet's sound speed of the case, c = 10 m/s: B = rho_0 c^2 / 7.
+        config["WCSPH"] = {"stiffness": RHO_0 * 10.0 ** 2 / 7.0, "exponent": 7}
     return {"Configuration": config, "Materials": [material], "FluidBlocks": blocks}
+
+
+CROSSING_FLOOR = 0.1  # droplet::validation::CROSSING_FLOOR
+
+
+def oscillation_crossings(series, floor):
+    """The rule of droplet::validation::oscillation_crossings: the zero crossings from
+    where the series first reaches max(floor, 0.05) of its largest |value|, up to the
+    first lobe below floor times the first lobe's largest |value| (the last lobe, cut by
+    the end, counts while it still grows)."""
+    largest = max((abs(d) for _, d in series), default=0.0)
+    start = next((k for k, (_, d) in enumerate(series)
+                  if abs(d) >= max(floor, 0.05) * largest), len(series))
+    series = series[start:]
+    crossings, lobes = [], [abs(series[0][1])] if series else [0.0]
+    for (t0, d0), (t1, d1) in zip(series, series[1:]):
+        if d0 > 0.0 >= d1 or d0 < 0.0 <= d1:
+            crossings.append(t0 + (t1 - t0) * d0 / (d0 - d1))
+            lobes.append(0.0)
+        lobes[-1] = max(lobes[-1], abs(d1))
+    growing = len(series) >= 2 and abs(series[-1][1]) >= abs(series[-2][1])
+    kept = 0
+    for k in range(1, len(lobes)):
+        if lobes[k] >= floor * lobes[0] or (k == len(lobes) - 1 and growing):
+            kept += 1
+        else:
+            break
+    return crossings[:kept]
 
 
 def deformation(fluid, n):
@@ -106,6 +136,9 @@ def main():
     ap.add_argument("--duration", type=float, default=3.0)
     ap.add_argument("--dt", type=float, default=1e-3)
     ap.add_argument("--every", type=float, default=0.05)
+    ap.add_argument("--settle", type=float, default=0.0,
+                    help="seconds at rest before the flow starts (as SETTLE in Droplet's "
+                         "example); times are then counted from the start of the flow")
     args = ap.parse_args()
     positions = read_positions(args.positions)
     spacing = spacing_of(positions)
@@ -130,20 +163,32 @@ def main():
         if i < n:
             x, y, z = positions[i]
             fluid.setPosition(i, [x, y, z])
-            fluid.setVelocity(i, [-0.5 * x, -0.5 * y, 1.0 * z])
+            flow = [-0.5 * x, -0.5 * y, 1.0 * z] if args.settle <= 0.0 else [0.0, 0.0, 0.0]
+            fluid.setVelocity(i, flow)
         else:
             fluid.setPosition(i, parked(i - n, support))
             fluid.setVelocity(i, [0.0, 0.0, 0.0])
 
-    steps = round(args.duration / args.dt)
+    settle = round(args.settle / args.dt)
+    steps = settle + round(args.duration / args.dt)
     every = max(1, round(args.every / args.dt))
-    series = [(0.0, deformation(fluid, n)[0])]
+    series = [] if settle else [(0.0, deformation(fluid, n)[0])]
     wall0 = time.perf_counter()
 
     def on_step(k):
-        if k % every == 0 or k == steps:
+        if settle and k == settle:
+            # The mode-2 flow about the centre of mass, added to the settled velocities.
             d, c = deformation(fluid, n)
-            t = round(k * args.dt, 9)
+            for i in range(n):
+                x, y, z = (float(q) - c0 for q, c0 in zip(fluid.getPosition(i), c))
+                v = [float(q) for q in fluid.getVelocity(i)]
+                fluid.setVelocity(i, [v[0] - 0.5 * x, v[1] - 0.5 * y, v[2] + 1.0 * z])
+            series.append((0.0, d))
+            json_out.write(json.dumps({"code": "splishsplash", "settled": args.settle,
+                                       "deformation": d}) + "\n")
+        elif k > settle and ((k - settle) % every == 0 or k == steps):
+            d, c = deformation(fluid, n)
+            t = round((k - settle) * args.dt, 9)
             series.append((t, d))
             v2 = sum(sum(float(q) ** 2 for q in fluid.getVelocity(i)) for i in range(n)) / n
             json_out.write(json.dumps({"code": "splishsplash", "method": args.method,
@@ -153,11 +198,8 @@ def main():
 
     taken = common.run_steps(sph, base, steps, on_step)
     wall_seconds = time.perf_counter() - wall0
-    crossings = [
-        t0 + (t1 - t0) * d0 / (d0 - d1)
-        for (t0, d0), (t1, d1) in zip(series, series[1:])
-        if d0 > 0.0 >= d1 or d0 < 0.0 <= d1
-    ]
+    every_crossing = oscillation_crossings(series, 0.0)
+    crossings = oscillation_crossings(series, CROSSING_FLOOR)
     period = (2.0 * (crossings[-1] - crossings[0]) / (len(crossings) - 1)
               if len(crossings) >= 2 else None)
     rayleigh = 2.0 * math.pi / math.sqrt(8.0 * args.sigma / (RHO_0 * RADIUS ** 3))
@@ -168,9 +210,11 @@ def main():
         "spacing": spacing,
         "surface_tension_method": fluid.getSurfaceTensionMethod(),
         "surface_tension_methods": methods, "gamma": args.gamma, "nu": args.nu,
+        "settle": args.settle,
         **common.particle_report(sim, fluid), "dt": args.dt, "steps": taken,
         "peak": {"t": peak[0], "deformation": peak[1]},
-        "zero_crossings": crossings, "period": period, "rayleigh_period": rayleigh,
+        "zero_crossings": crossings, "all_zero_crossings": every_crossing,
+        "period": period, "rayleigh_period": rayleigh,
         "threads": common.threads(), "wall_seconds": round(wall_seconds, 2),
     }
     common.emit(base, out_dir, json_out, record)

@@ -203,13 +203,11 @@ fn ring(s: &Scene, x: Vec<Vec3A>, duration: f64, period_ref: f64) {
             println!("{:.3} {:.4e}", sim.time() - settle, d);
         }
     }
-    let mut crossings = Vec::new();
-    for w in series.windows(2).filter(|w| w[0].0 > 0.1) {
-        if (w[0].1 > 0.0 && w[1].1 <= 0.0) || (w[0].1 < 0.0 && w[1].1 >= 0.0) {
-            let f = w[0].1 / (w[0].1 - w[1].1);
-            crossings.push(w[0].0 + f * (w[1].0 - w[0].0));
-        }
-    }
+    // The crossings above the noise floor, as `droplet validate oscillating_drop` counts
+    // them, and all of them.
+    let crossings =
+        droplet::validation::oscillation_crossings(&series, droplet::validation::CROSSING_FLOOR);
+    let all = droplet::validation::oscillation_crossings(&series, 0.0);
     let (peak_t, peak) = series.iter().fold(
         (0.0, f64::MIN),
         |a, &(t, d)| if d > a.1 { (t, d) } else { a },
@@ -219,10 +217,16 @@ fn ring(s: &Scene, x: Vec<Vec3A>, duration: f64, period_ref: f64) {
     } else {
         crossings.first().map(|c| 2.0 * c)
     };
-    let crossings_text: Vec<String> = crossings.iter().map(|c| format!("{c:.3}")).collect();
+    let text = |c: &[f64]| {
+        c.iter()
+            .map(|c| format!("{c:.3}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     println!(
-        "peak {peak:.3e} m^2 at {peak_t:.2} s; zero crossings [{}] s; period {} (Rayleigh {period_ref:.3} s, first crossing {:.3} s); {} steps, {:.1} s wall",
-        crossings_text.join(", "),
+        "peak {peak:.3e} m^2 at {peak_t:.2} s; zero crossings [{}] s (all: [{}]); period {} (Rayleigh {period_ref:.3} s, first crossing {:.3} s); {} steps, {:.1} s wall",
+        text(&crossings),
+        text(&all),
         period.map_or("none".into(), |p| format!(
             "{p:.3} s ({:+.1} %)",
             100.0 * (p / period_ref - 1.0)

@@ -213,27 +213,36 @@ pub fn known_deviation(
              Not a drift: the centre of mass stays within 1e-7 m."
         }
         ("oscillating_drop", "muller2003", _) => {
-            "With Akinci et al. 2013 calibrated to its measured surface stress (2026-12-18) the \
-             quick drop first crosses zero at 1.30 s and its period reads 2.54 s (Rayleigh 1.11 \
-             and 2.22 s). The seed's pressure force has an extra p_i sum_j V_j grad W_ij term, a \
-             surface force proportional to the pressure, and Akinci's cohesion keeps the interior \
-             at a few hundred pascal, so that term is large here (docs/surface-tension.md)."
+            "Settled at rest for 1 s first, the quick drop swings out to 4.3e-3 m^2 at 1.08 s \
+             (twice the linear amplitude, 2.1e-3 at 0.56 s) and first crosses zero at 2.37 s \
+             (Rayleigh 1.11 s). The seed's pressure force has an extra p_i sum_j V_j grad W_ij \
+             term, a surface force proportional to the pressure, and the settled drop's interior \
+             sits at the few hundred pascal of Akinci's cohesion, so that term weakens the \
+             restoring force from the start (started from the lattice at once it crossed at \
+             1.30 s; docs/surface-tension.md)."
         }
         ("oscillating_drop", "wcsph", _) => {
-            "With Akinci et al. 2013 calibrated to its measured surface stress (gamma = sigma / \
-             (2.93 e), 2026-12-18) the quick WCSPH drop rings for two periods at 2.10 s (Rayleigh 2.22 s), but \
-             its first half swing is slow (first crossing 1.50 s against 1.11 s): it swings 1.2 x \
-             past the linear amplitude. At the full resolution it crossed zero twice (1.44, 2.52 s) \
-             and then stayed oblate, and the smaller the swing the faster it rings: a stiffness \
-             of the particle arrangement that grows with R / h (docs/surface-tension.md)."
+            "Settled at rest for 1 s first (the lattice ball's surface layer rearranges; started \
+             at once the first swing was 35 % slow). Quick: peak 1.83e-3 m^2 at 0.55 s (linear \
+             theory 2.12e-3 at 0.56 s), zero crossings 1.30 and 2.38 s, period 2.17 s (-2.3 %), \
+             then two more crossings below the noise floor (a tenth of the first swing): the drop \
+             damps by about 2.5 per half swing where the physical viscosity would take 5 %. The \
+             first half swing ends 17 % late. Full: peak 1.51e-3 at 0.48 s, crossings 1.26 and \
+             2.12 s, and the lobe after them is 4 % of the first swing, so the period is not \
+             measured (the report shows twice the first crossing). The drop's dynamics depend \
+             on the viscosity far beyond its physical damping (5 nu / R^2 = 0.1 1/s): at the \
+             full resolution with mu = 0.05 Pa s it damps alike, with mu = 0 it swings to \
+             3.1e-3 m^2 and rings slowly (crossings 1.67, 2.91, 4.64 s); what damps it is open \
+             (docs/surface-tension.md, \"The settled start\")."
         }
         ("oscillating_drop", _, _) => {
-            "DFSPH: the deformation <z^2> - (<x^2> + <y^2>)/2 rises to its peak (0.36 s) and then \
-             oscillates weakly about an offset of 1.4e-4 m^2 (the drop stays prolate; minima near \
-             1.2 and 2.3 s) without crossing zero, so the crossing-based period is undefined. \
-             Without the divergence solve it is the same (offset 1.5e-4 m^2, minima 1.16 and \
-             2.2 s): not that solve's damping. Why the drop keeps a prolate rest shape is open \
-             (issue #14)."
+            "DFSPH, settled at rest for 1 s first. Quick: peak 1.76e-3 m^2 at 0.52 s, one zero \
+             crossing at 1.48 s, and the lobes after it are 8.5, 4.3 and 2.7 % of the first swing \
+             (below the noise floor). Full: no crossing; the drop stays prolate at 2.7e-4 m^2. \
+             SPlisHSPlasH 2.19's DFSPH on the same particles with the same Akinci coefficient \
+             (peers/oscillating_drop.sh): peak 1.61e-3 at 0.50 s, crossings 1.22 and 1.75 s, \
+             then prolate at 3-5e-4 m^2: neither code's DFSPH rings on this case \
+             (docs/surface-tension.md)."
         }
         _ => return None,
     })
@@ -661,9 +670,17 @@ pub fn blob(
     out
 }
 
-/// Oscillating drop, mode n = 2 (Rayleigh/Lamb): a sphere of radius R without gravity is
-/// given the potential-flow velocity $v = \epsilon(-x, -y, 2z)$; the period of the
-/// oscillation of its second moments against $T = 2\pi / \sqrt{8\sigma / (\rho R^3)}$.
+/// Seconds the oscillating drop rests before its flow starts: the lattice ball's surface
+/// layer rearranges under the surface tension, and started at once that rearrangement
+/// delayed the first half swing (docs/surface-tension.md, "The settled start").
+pub const DROP_SETTLE: f64 = 1.0;
+
+/// Oscillating drop, mode n = 2 (Rayleigh/Lamb): a sphere of radius R without gravity
+/// rests for [`DROP_SETTLE`] s, then is given the potential-flow velocity
+/// $v = \epsilon(-x, -y, 2z)$ about its centre of mass (added to what it kept from
+/// settling); the period of the oscillation of its second moments against
+/// $T = 2\pi / \sqrt{8\sigma / (\rho R^3)}$, from the zero crossings of
+/// [`oscillation_crossings`].
 pub fn oscillating_drop(
     solver: PressureSolver,
     resolution: Resolution,
@@ -687,19 +704,39 @@ pub fn oscillating_drop(
         solver_toml(solver, walls).replace("sound_speed = 25.0", "sound_speed = 10.0")
     );
     let scene = Scene::from_toml_str(&text, "(validation)").expect("valid");
-    let (x, mut v) = scene.sample_particles();
-    let eps = 0.5; // 1/s: initial amplitude of the mode-2 flow (0.05 m/s at the surface)
-    for (vi, xi) in v.iter_mut().zip(&x) {
-        *vi = glam::Vec3A::new(-xi.x, -xi.y, 2.0 * xi.z) * eps;
-    }
+    let (x, v) = scene.sample_particles();
     // The free drop without boundary particles, whatever the walls.
-    let mut sim = match backend(Setup::new(
-        scene.params(),
-        scene.container(),
-        scene.gravity_mode(),
-        x,
-        v,
-    )) {
+    let setup = |x, v| {
+        backend(Setup::new(
+            scene.params(),
+            scene.container(),
+            scene.gravity_mode(),
+            x,
+            v,
+        ))
+    };
+    let mut settling = match setup(x, vec![glam::Vec3A::ZERO; v.len()]) {
+        Ok(sim) => sim,
+        Err(e) => return refused("oscillating_drop", solver, e),
+    };
+    if let Err(e) = run_until(settling.as_mut(), DROP_SETTLE, |_| {}) {
+        let mut out = report("oscillating_drop", solver, settling.as_ref());
+        out.failure = Some(format!("while settling: {e}"));
+        return out;
+    }
+    let settled = settling.frame();
+    let x: Vec<glam::Vec3A> = settled.positions.iter().map(|&p| p.into()).collect();
+    let c = x.iter().fold(glam::Vec3A::ZERO, |a, &p| a + p) / x.len().max(1) as f32;
+    let eps = 0.5; // 1/s: initial amplitude of the mode-2 flow (0.05 m/s at the surface)
+    let v: Vec<glam::Vec3A> = x
+        .iter()
+        .zip(&settled.velocities)
+        .map(|(&p, &v)| {
+            let d = p - c;
+            glam::Vec3A::from(v) + glam::Vec3A::new(-d.x, -d.y, 2.0 * d.z) * eps
+        })
+        .collect();
+    let mut sim = match setup(x, v) {
         Ok(sim) => sim,
         Err(e) => return refused("oscillating_drop", solver, e),
     };
@@ -725,13 +762,7 @@ pub fn oscillating_drop(
     }
     // The deformation starts at zero growing (z elongates), so successive zero crossings
     // are half a period apart; the period is twice the mean spacing of the crossings.
-    let mut crossings = Vec::new();
-    for w in simulated.windows(2) {
-        if w[0].1 > 0.0 && w[1].1 <= 0.0 || w[0].1 < 0.0 && w[1].1 >= 0.0 {
-            let f = w[0].1 / (w[0].1 - w[1].1);
-            crossings.push(w[0].0 + f * (w[1].0 - w[0].0));
-        }
-    }
+    let crossings = oscillation_crossings(&simulated, CROSSING_FLOOR);
     let period = if crossings.len() >= 2 {
         2.0 * (crossings[crossings.len() - 1] - crossings[0]) / (crossings.len() - 1) as f64
     } else if let Some(&c) = crossings.first() {
@@ -764,4 +795,114 @@ pub fn oscillating_drop(
         reference: Vec::new(),
     });
     out
+}
+
+/// Fraction of the first lobe's largest |deformation| below which a lobe is taken for
+/// noise by [`oscillation_crossings`].
+pub const CROSSING_FLOOR: f64 = 0.1;
+
+/// The zero crossings of an oscillation's series `(t, value)` (linear interpolation
+/// between samples) that belong to the oscillation, from where the series first reaches
+/// `floor` of its largest |value| (at least 5 % of it) on: each lobe between two crossings must
+/// reach `floor` times the largest |value| of the first lobe (before the first crossing).
+/// The crossings end at the first lobe below it: a decayed oscillation's noise about zero
+/// crosses often and at random (the zorilla2020 drop counted a fifth crossing of that kind
+/// that moved its period by 10 %, docs/surface-tension.md). The last lobe, cut by the end
+/// of the series, counts while it is still growing at its end.
+pub fn oscillation_crossings(series: &[(f64, f64)], floor: f64) -> Vec<f64> {
+    // The series starts near zero: crossings before it first reaches the floor of its
+    // largest |value| are the start's noise, not the oscillation's.
+    let largest = series.iter().fold(0.0f64, |m, s| m.max(s.1.abs()));
+    let start = series
+        .iter()
+        .position(|s| s.1.abs() >= floor.max(0.05) * largest)
+        .unwrap_or(series.len());
+    let series = &series[start..];
+    let mut crossings = Vec::new();
+    let mut lobes = vec![0.0f64];
+    for w in series.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        if a.1 > 0.0 && b.1 <= 0.0 || a.1 < 0.0 && b.1 >= 0.0 {
+            let f = a.1 / (a.1 - b.1);
+            crossings.push(a.0 + f * (b.0 - a.0));
+            lobes.push(0.0);
+        }
+        let lobe = lobes.last_mut().expect("one lobe at least");
+        *lobe = lobe.max(b.1.abs());
+    }
+    if let Some(&(_, first)) = series.first() {
+        lobes[0] = lobes[0].max(first.abs());
+    }
+    let threshold = floor * lobes[0];
+    let still_growing = series
+        .windows(2)
+        .last()
+        .is_some_and(|w| w[1].1.abs() >= w[0].1.abs());
+    let last = lobes.len() - 1;
+    let kept = (1..lobes.len())
+        .take_while(|&k| lobes[k] >= threshold || (k == last && still_growing))
+        .count();
+    crossings.truncate(kept);
+    crossings
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `sin(2 pi t / period) exp(-t / tau)` sampled every `dt` until `t_end`, plus a
+    /// deterministic wobble of amplitude `noise`.
+    fn ringing(period: f64, tau: f64, noise: f64, t_end: f64) -> Vec<(f64, f64)> {
+        let dt = 0.01;
+        (0..=(t_end / dt) as usize)
+            .map(|k| {
+                let t = k as f64 * dt;
+                let w = 2.0 * std::f64::consts::PI / period;
+                (
+                    t,
+                    (w * t).sin() * (-t / tau).exp() + noise * (37.0 * t).sin(),
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_crossings_of_a_ringing_series_are_half_periods_apart() {
+        let crossings = oscillation_crossings(&ringing(2.0, 20.0, 0.0, 4.5), CROSSING_FLOOR);
+        assert_eq!(crossings.len(), 4, "{crossings:?}");
+        for (k, c) in crossings.iter().enumerate() {
+            assert!((c - (k + 1) as f64).abs() < 1e-3, "{crossings:?}");
+        }
+    }
+
+    #[test]
+    fn crossings_end_where_the_oscillation_has_decayed_into_noise() {
+        // Decays by e in one period: by 4 s the lobes are below a tenth of the first, and
+        // the wobble (3 % of the first peak) then crosses zero many times.
+        let series = ringing(2.0, 2.0, 0.03, 8.0);
+        let all = oscillation_crossings(&series, 0.0);
+        let kept = oscillation_crossings(&series, CROSSING_FLOOR);
+        assert!(all.len() > 8, "{all:?}");
+        assert!((3..=4).contains(&kept.len()), "{kept:?}");
+        for (k, c) in kept.iter().enumerate() {
+            assert!((c - (k + 1) as f64).abs() < 0.05, "{kept:?}");
+        }
+    }
+
+    #[test]
+    fn noise_about_zero_before_the_first_swing_is_not_a_crossing() {
+        let mut series = vec![(0.0, -1e-3), (0.005, 1e-3), (0.008, -1e-3)];
+        series.extend(ringing(2.0, 20.0, 0.0, 2.5).into_iter().skip(1));
+        let crossings = oscillation_crossings(&series, CROSSING_FLOOR);
+        assert_eq!(crossings.len(), 2, "{crossings:?}");
+        assert!((crossings[0] - 1.0).abs() < 1e-3, "{crossings:?}");
+    }
+
+    #[test]
+    fn a_last_lobe_cut_by_the_end_counts_while_it_grows() {
+        // Ends at 2.2 s, just after the second crossing: the last lobe is small but still
+        // growing, so the crossing at 2 s counts.
+        let crossings = oscillation_crossings(&ringing(2.0, 20.0, 0.0, 2.2), CROSSING_FLOOR);
+        assert_eq!(crossings.len(), 2, "{crossings:?}");
+    }
 }

@@ -4,7 +4,7 @@
 use droplet::Threads;
 use droplet::boundary::WallModel;
 use droplet::solver::PressureSolver;
-use droplet::validation::{Resolution, cpu, run_case};
+use droplet::validation::{CROSSING_FLOOR, Resolution, cpu, oscillation_crossings, run_case};
 
 /// A metric of a quick case on particle walls (the default of `droplet validate`).
 fn metric(case: &str, solver: PressureSolver, name: &str) -> f64 {
@@ -66,10 +66,13 @@ fn the_seed_solver_rounds_the_zero_gravity_cube() {
     assert!(r.passed(), "{:?}", r.metrics);
 }
 
-/// Issue #14 item 3 for akinci2013 at the quick resolution: the WCSPH drop rings for two
-/// periods (four zero crossings of its deformation) at Rayleigh's period within 10 %
-/// (measured 2.19 s against 2.22 s). Its first half swing is slower (1.50 s against
-/// 1.11 s) and the full resolution misses: docs/surface-tension.md.
+/// Issue #14 item 3 for akinci2013 at the quick resolution: the WCSPH drop, settled at rest
+/// first, rings at Rayleigh's period within 10 % (measured 2.17 s against 2.22 s, from its
+/// first two zero crossings), and its deformation crosses zero four times in 2.25 periods.
+/// The two later crossings are below the noise floor of `oscillation_crossings` (a tenth
+/// of the first swing; the drop damps by about 2.5 per half swing) and do not count in the
+/// period; the first half swing is slow (1.30 s against 1.11 s) and the full resolution
+/// misses: docs/surface-tension.md.
 #[test]
 fn the_wcsph_drop_rings_at_rayleighs_period() {
     let r = run_case(
@@ -82,22 +85,21 @@ fn the_wcsph_drop_rings_at_rayleighs_period() {
     .expect("known case");
     assert!(r.failure.is_none(), "{:?}", r.failure);
     let series = &r.series[0].simulated;
-    let crossings = series
-        .windows(2)
-        .filter(|w| (w[0].1 > 0.0) != (w[1].1 > 0.0))
-        .count();
+    let all = oscillation_crossings(series, 0.0);
+    let kept = oscillation_crossings(series, CROSSING_FLOOR);
     let period = r
         .metrics
         .iter()
         .find(|m| m.name.starts_with("mode-2 period"))
         .expect("period metric");
     eprintln!(
-        "{crossings} zero crossings, period {:.3} s against {:?} s",
+        "zero crossings {all:?}, above the floor {kept:?}; period {:.3} s against {:?} s",
         period.value, period.reference
     );
+    assert!(all.len() >= 4, "{all:?}: fewer than two periods");
     assert!(
-        crossings >= 4,
-        "{crossings} zero crossings: fewer than two periods"
+        kept.len() >= 2,
+        "{kept:?}: not one period above the noise floor"
     );
     assert_eq!(period.passed(), Some(true), "{period:?}");
 }
