@@ -8,7 +8,9 @@ solver plus akinci2013's cohesion and curvature, recomputed from the state in nu
 force over pairs). A resting drop in vacuum has p = 2 sigma_m / R inside, which gives the
 model's mechanical surface tension sigma_m.
 
-usage: akinci_pressure.py SOLVER SIGMA SPACING R1,R2,... [DURATION]
+usage: akinci_pressure.py SOLVER SIGMA SPACING R1,R2,... [DURATION [WINDOW]]
+  DURATION (default 1.5 s) at rest, the virials averaged over the last WINDOW (default
+  0.5 s), one sample every 100 steps.
   SOLVER wcsph (consistent), dfsph or muller2003 (their pressure fields do not balance the
   cohesion to better than tens of pascal, see docs/surface-tension.md). Needs the droplet
   Python module (pip install ./crates/droplet-py) and numpy.
@@ -22,6 +24,10 @@ if len(sys.argv) < 5:
     sys.exit(__doc__)
 solver = sys.argv[1]; sigma = float(sys.argv[2]); s = float(sys.argv[3]); radii = [float(r) for r in sys.argv[4].split(',')]
 T = float(sys.argv[5]) if len(sys.argv) > 5 else 1.5
+W = float(sys.argv[6]) if len(sys.argv) > 6 else 0.5
+# The engine's akinci2013::SURFACE_STRESS_PER_ENERGY: gamma = sigma / (2.93 e) since
+# 2026-12-18 (this script measured the factor with gamma = sigma / e before).
+STRESS_PER_ENERGY = 2.93
 h = 2 * s; rho0 = 1000.0
 def poly6_grad(d, r2):
     q = np.clip(h*h - r2, 0, None)
@@ -59,15 +65,15 @@ radius = {R}
     sim = droplet.Scene.from_toml(text).build(threads=2)
     m = sim.particle_mass
     nu = rho0 / m
-    # gamma = sigma / e (the engine's calibration), e by the midpoint rule
+    # gamma = sigma / (2.93 e) (the engine's calibration), e by the midpoint rule
     n = 4000; dr = h / n; rr = (np.arange(n)[::-1] + 0.5) * dr
     phi = -m * m * np.cumsum(C(rr)) * dr
     e = -np.pi * nu * nu / 2 * np.sum(phi * rr**3 * dr)
-    gamma = sigma / e
+    gamma = sigma / (STRESS_PER_ENERGY * e)
     samples = []
     while sim.time < T:
         sim.step(20)
-        if sim.time > T - 0.5 and sim.step_count % 100 == 0:
+        if sim.time > T - W and sim.step_count % 100 == 0:
             x = sim.positions.astype(np.float64); rho = sim.densities.astype(np.float64); p = sim.pressures.astype(np.float64)
             c = x.mean(0); rad = np.linalg.norm(x - c, axis=1)
             inner = np.where(rad < 0.6 * R)[0]
@@ -105,4 +111,5 @@ radius = {R}
             samples.append((p[inner].mean(), vir(F_p), vir(F_coh), vir(F_cur)))
     a = np.array(samples).mean(0)
     pm = a[1] + a[2] + a[3]
-    print(f"{solver} R={R} n={len(sim.positions)}: p_SPH={a[0]:.1f} virials: pressure {a[1]:.1f}, cohesion {a[2]:.1f}, curvature {a[3]:.1f} -> mechanical {pm:.2f} Pa; 2 sigma/R = {2*sigma/R:.2f} ({pm/(2*sigma/R):.2f})", flush=True)
+    sd = np.array(samples)[:, 1:].sum(1).std() / np.sqrt(len(samples))
+    print(f"{solver} R={R} n={len(sim.positions)}: p_SPH={a[0]:.1f} virials: pressure {a[1]:.1f}, cohesion {a[2]:.1f}, curvature {a[3]:.1f} -> mechanical {pm:.2f} Pa (+- {sd:.2f}, {len(samples)} samples); 2 sigma/R = {2*sigma/R:.2f} ({pm/(2*sigma/R):.2f})", flush=True)
