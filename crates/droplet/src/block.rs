@@ -222,18 +222,13 @@ impl CellBlock {
         let before = out.len();
         self.sum_and_neighbours(x_i, h2, out, |_| f32x4::ZERO);
         let found = &out[before..];
-        let (xi, yi, zi) = (
-            f32x4::splat(x_i.x),
-            f32x4::splat(x_i.y),
-            f32x4::splat(x_i.z),
-        );
+        let xi = splat_lanes(x_i);
         let mut acc = f32x4::ZERO;
         let whole = found.chunks_exact(LANES);
         let rest = whole.remainder();
         for four in whole {
             let j: [usize; LANES] = std::array::from_fn(|l| four[l] as usize);
-            let [xj, yj, zj] = gather_lanes(positions, &j);
-            let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
+            let [dx, dy, dz] = difference_lanes(&xi, positions, &j);
             acc += gather_scalars(weights, &j) * shape(dx * dx + dy * dy + dz * dz);
         }
         let mut sum = acc.reduce_add();
@@ -366,6 +361,28 @@ pub fn gather_lanes(v: &[Vec3A], j: &[usize; LANES]) -> [wide::f32x4; 3] {
     let row = |k: usize| f32x4::from(v[j[k]].extend(0.0).to_array());
     let [x, y, z, _] = f32x4::transpose([row(0), row(1), row(2), row(3)]);
     [x, y, z]
+}
+
+/// `x_i` splatted into lane-wise x, y and z.
+#[inline(always)]
+pub fn splat_lanes(x_i: Vec3A) -> [wide::f32x4; 3] {
+    use wide::f32x4;
+    [
+        f32x4::splat(x_i.x),
+        f32x4::splat(x_i.y),
+        f32x4::splat(x_i.z),
+    ]
+}
+
+/// The differences $x_i - x_j$ for the 4 slots `j`, lane-wise (`x_i` from [`splat_lanes`]).
+#[inline(always)]
+pub fn difference_lanes(
+    x_i: &[wide::f32x4; 3],
+    x: &[Vec3A],
+    j: &[usize; LANES],
+) -> [wide::f32x4; 3] {
+    let [xj, yj, zj] = gather_lanes(x, j);
+    [x_i[0] - xj, x_i[1] - yj, x_i[2] - zj]
 }
 
 /// Gathers 4 scalars `s[j]` into one vector.

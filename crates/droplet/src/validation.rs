@@ -806,8 +806,9 @@ pub const CROSSING_FLOOR: f64 = 0.1;
 /// `floor` of its largest |value| (at least 5 % of it) on: each lobe between two crossings must
 /// reach `floor` times the largest |value| of the first lobe (before the first crossing).
 /// The crossings end at the first lobe below it: a decayed oscillation's noise about zero
-/// crosses often and at random (the zorilla2020 drop counted a fifth crossing of that kind
-/// that moved its period by 10 %, docs/surface-tension.md). The last lobe, cut by the end
+/// crosses often and at random (the quick zorilla2020 drop's period read -15 % over all
+/// five of its crossings and -4.5 % over the three above the floor, docs/surface-tension.md).
+/// The last lobe, cut by the end
 /// of the series, counts while it is still growing at its end.
 pub fn oscillation_crossings(series: &[(f64, f64)], floor: f64) -> Vec<f64> {
     // The series starts near zero: crossings before it first reaches the floor of its

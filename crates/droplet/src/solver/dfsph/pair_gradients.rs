@@ -2,7 +2,7 @@
 //! and read by every pass of the solves.
 
 use crate::Real;
-use crate::block::{LANES, gather_lanes, gather_scalars};
+use crate::block::{LANES, difference_lanes, gather_lanes, gather_scalars, splat_lanes};
 use crate::kernel::CubicSpline;
 use crate::neighbours::{CHUNK as LIST_CHUNK, ChunkNeighbours};
 use glam::{Vec3, Vec3A};
@@ -229,17 +229,12 @@ pub(super) fn push_gradients(
     out: &mut impl GradientSink,
 ) {
     use wide::f32x4;
-    let (xi, yi, zi) = (
-        f32x4::splat(x_i.x),
-        f32x4::splat(x_i.y),
-        f32x4::splat(x_i.z),
-    );
+    let xi = splat_lanes(x_i);
     let whole = slots.chunks_exact(LANES);
     let rest = whole.remainder();
     for chunk in whole {
         let j: [usize; LANES] = std::array::from_fn(|l| chunk[l] as usize);
-        let [xj, yj, zj] = gather_lanes(x, &j);
-        let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
+        let [dx, dy, dz] = difference_lanes(&xi, x, &j);
         let f = kernel.gradient_factor_lanes((dx * dx + dy * dy + dz * dz).sqrt())
             * f32x4::from(j.map(&weight));
         out.push_lanes(dx * f, dy * f, dz * f);
