@@ -244,6 +244,29 @@ pub fn compute_surface_forces(
         });
 }
 
+/// The poly6-weighted (Shepard) mean of `values` over the neighbours `j` of `i` with
+/// `include(j)`, 0 where there are none: the curvature smoothing of both coverage tests.
+#[inline]
+fn shepard_mean(
+    lists: crate::neighbours::NeighbourLists,
+    x: &[Vec3A],
+    poly6: &Poly6,
+    values: &[Real],
+    i: usize,
+    include: &impl Fn(usize) -> bool,
+) -> Real {
+    let (mut s, mut w) = (0.0, 0.0);
+    for &j in lists.of(i) {
+        let j = j as usize;
+        if include(j) {
+            let wij = poly6.value_r2((x[i] - x[j]).length_squared());
+            s += wij * values[j];
+            w += wij;
+        }
+    }
+    if w > 0.0 { s / w } else { 0.0 }
+}
+
 /// Runs stages 1-4 and returns their results (slot order).
 pub fn compute(input: &SurfaceInput, params: &Zorilla2020Params) -> Diagnostics {
     compute_timed(input, params).0
@@ -334,16 +357,7 @@ pub fn compute_timed(input: &SurfaceInput, params: &Zorilla2020Params) -> (Diagn
                 if !on(i) {
                     return 0.0;
                 }
-                let (mut s, mut w) = (0.0, 0.0);
-                for &j in lists.of(i) {
-                    let j = j as usize;
-                    if on(j) {
-                        let wij = poly6.value_r2((x[i] - x[j]).length_squared());
-                        s += wij * prev[j];
-                        w += wij;
-                    }
-                }
-                if w > 0.0 { s / w } else { 0.0 }
+                shepard_mean(lists, x, &poly6, &prev, i, &on)
             })
             .collect();
     }
@@ -505,16 +519,7 @@ fn surface_centred(
                 if !surface(i) && !last {
                     return 0.0;
                 }
-                let (mut s, mut w) = (0.0, 0.0);
-                for &j in lists.of(i) {
-                    let j = j as usize;
-                    if surface(j) {
-                        let wij = poly6.value_r2((x[i] - x[j]).length_squared());
-                        s += wij * prev[j];
-                        w += wij;
-                    }
-                }
-                if w > 0.0 { s / w } else { 0.0 }
+                shepard_mean(lists, x, &poly6, &prev, i, &surface)
             })
             .collect();
     }
