@@ -19,7 +19,8 @@
 //! - `SOLVER` (environment): the pressure solver, `wcsph` unless given; `VISCOSITY_KERNEL`:
 //!   the material's viscosity model, the solver's default unless given; `VISCOSITY`: the
 //!   dynamic viscosity (Pa s, 0.2 unless given); `MAX_DT`: the adaptive step's bound (s,
-//!   2e-3 unless given).
+//!   2e-3 unless given); `EPS`: the flow's strain rate eps (1/s, 0.5 unless given; the
+//!   deformation's amplitude scales with it, 0.5 stretches the poles by about 35 %).
 //! - `TOML`: extra scene text appended to the scene, e.g. `"[zorilla2020]\nsamples = 128"`
 //!   (`\n` is read as a line break).
 
@@ -100,9 +101,10 @@ fn main() {
 }
 
 fn ring(s: &Scene, x: Vec<Vec3A>, duration: f64, period_ref: f64) {
+    let eps: f32 = std::env::var("EPS").map_or(0.5, |e| e.parse().expect("EPS"));
     let v: Vec<Vec3A> = x
         .iter()
-        .map(|p| Vec3A::new(-p.x, -p.y, 2.0 * p.z) * 0.5)
+        .map(|p| Vec3A::new(-p.x, -p.y, 2.0 * p.z) * eps)
         .collect();
     if let Some(path) = std::env::var_os("DUMP_POSITIONS") {
         // The initial lattice, for peers/splishsplash/oscillating_drop.py.
@@ -127,7 +129,7 @@ fn ring(s: &Scene, x: Vec<Vec3A>, duration: f64, period_ref: f64) {
             .zip(sim.velocities())
             .map(|(p, v)| {
                 let d = *p - c;
-                *v + Vec3A::new(-d.x, -d.y, 2.0 * d.z) * 0.5
+                *v + Vec3A::new(-d.x, -d.y, 2.0 * d.z) * eps
             })
             .collect();
         sim.set_velocities(&v).expect("same length");

@@ -232,8 +232,14 @@ pub fn known_deviation(
              measured (the report shows twice the first crossing). The drop's dynamics depend \
              on the viscosity far beyond its physical damping (5 nu / R^2 = 0.1 1/s): at the \
              full resolution with mu = 0.05 Pa s it damps alike, with mu = 0 it swings to \
-             3.1e-3 m^2 and rings slowly (crossings 1.67, 2.91, 4.64 s); what damps it is open \
-             (docs/surface-tension.md, \"The settled start\")."
+             3.1e-3 m^2 and rings slowly (crossings 1.67, 2.91, 4.64 s). The case's swing \
+             stretches the poles by 35 %, far outside Rayleigh's linear law: at eps = 0.1 1/s \
+             (7 %) the quick drop rings 22 % fast and the full one 38 % fast, and it sets \
+             (oscillates about a lasting prolate offset). Akinci's cohesion between interior \
+             pairs presses the ball at 300-350 Pa and locks its packing into a soft, \
+             elastic-plastic solid; with the cohesion kept to the surface layer (an experiment \
+             not kept) the drop rings smoothly and does not set (docs/surface-tension.md, \
+             \"The cause\")."
         }
         ("oscillating_drop", _, _) => {
             "DFSPH, settled at rest for 1 s first. Quick: peak 1.76e-3 m^2 at 0.52 s, one zero \
@@ -241,8 +247,11 @@ pub fn known_deviation(
              (below the noise floor). Full: no crossing; the drop stays prolate at 2.7e-4 m^2. \
              SPlisHSPlasH 2.19's DFSPH on the same particles with the same Akinci coefficient \
              (peers/oscillating_drop.sh): peak 1.61e-3 at 0.50 s, crossings 1.22 and 1.75 s, \
-             then prolate at 3-5e-4 m^2: neither code's DFSPH rings on this case \
-             (docs/surface-tension.md)."
+             then prolate at 3-5e-4 m^2: neither code's DFSPH rings on this case. The prolate \
+             set is plastic: Akinci's bulk cohesion locks the packing (at eps = 0.1 1/s the \
+             quick DFSPH drop swings about a growing prolate offset; with the cohesion kept to \
+             the surface layer, an experiment not kept, it rings with no set; \
+             docs/surface-tension.md, \"The cause\")."
         }
         _ => return None,
     })
