@@ -68,6 +68,41 @@ impl Default for CellBlock {
     }
 }
 
+/// A few [`CellBlock`]s of one grid, kept by bin and reused least recently used first: for
+/// the boundary particles' grid, whose bins do not line up with the fluid's. The fluid's
+/// particles come bin by bin (a half cell), and the up to 8 boundary bins under one fluid
+/// bin alternate from particle to particle in slot order, so a single block reloaded for
+/// most particles near a wall.
+#[derive(Clone, Debug, Default)]
+pub struct BlockCache {
+    blocks: [CellBlock; BlockCache::WAYS],
+    /// When each block was last used (a counter of [`Self::get`] calls).
+    used: [u64; BlockCache::WAYS],
+    clock: u64,
+}
+
+impl BlockCache {
+    /// Blocks kept: the bins of a 2 x 2 x 2 neighbourhood.
+    pub const WAYS: usize = 8;
+
+    /// The block of `bin` of `grid` over `positions`: a kept one, or the least recently
+    /// used one reloaded.
+    #[inline]
+    pub fn get(&mut self, grid: &Grid, positions: &[Vec3A], bin: u32) -> &mut CellBlock {
+        self.clock += 1;
+        let k = match self.blocks.iter().position(|b| b.bin == bin) {
+            Some(k) => k,
+            None => {
+                let k = (0..Self::WAYS).min_by_key(|&k| self.used[k]).unwrap_or(0);
+                self.blocks[k].load(grid, positions, bin);
+                k
+            }
+        };
+        self.used[k] = self.clock;
+        &mut self.blocks[k]
+    }
+}
+
 impl CellBlock {
     /// Makes this block hold the candidates of grid bin `bin` (no-op if it already does).
     pub fn load(&mut self, grid: &Grid, positions: &[Vec3A], bin: u32) {
@@ -478,6 +513,38 @@ mod tests {
                 "{sum} vs {expected}"
             );
         }
+    }
+
+    #[test]
+    fn a_block_cache_hands_out_the_candidates_of_the_bin_asked_for() {
+        // Bins that recur out of order (queries jittered around a few centres, as fluid
+        // particles near a wall visit the boundary grid's bins): every block the cache hands
+        // out holds what a freshly loaded block of that bin holds, reused or reloaded.
+        let h = 0.08;
+        let (grid, solids) = sorted_points(5, 1500, 0.5, h);
+        let mut next = lcg(777);
+        let mut cache = BlockCache::default();
+        let mut distinct = std::collections::HashSet::new();
+        for k in 0..2000 {
+            let centre = Vec3A::splat(0.05 * (k / 100) as Real);
+            let x = centre + Vec3A::new(next(), next(), next()) * (1.5 * h);
+            let bin = grid.bin_at(x);
+            distinct.insert(bin);
+            let mut fresh = CellBlock::default();
+            fresh.load(&grid, &solids, bin);
+            let cached = cache.get(&grid, &solids, bin);
+            assert_eq!(cached.slots, fresh.slots, "bin {bin}");
+            assert_eq!(
+                (&cached.x, &cached.y, &cached.z),
+                (&fresh.x, &fresh.y, &fresh.z)
+            );
+        }
+        // More bins than the cache keeps, so blocks were evicted and reloaded.
+        assert!(
+            distinct.len() > 2 * BlockCache::WAYS,
+            "{} bins",
+            distinct.len()
+        );
     }
 
     #[test]

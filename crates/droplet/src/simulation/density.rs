@@ -2,7 +2,7 @@
 //! boundary particles, DFSPH's wall half spaces) and the equation of state.
 
 use super::{Params, Simulation, equation_of_state};
-use crate::block::CellBlock;
+use crate::block::{BlockCache, CellBlock};
 use crate::kernel::{CubicSpline, DensityKernel, Poly6};
 use crate::neighbours::{CHUNK, ChunkNeighbours};
 use crate::solver::{StateEquation, tait_pressure};
@@ -50,8 +50,8 @@ impl Simulation {
             .zip(p.neighbours.par_iter_mut())
             .enumerate()
             .for_each_init(
-                || (CellBlock::default(), CellBlock::default()),
-                |(block, bblock), (c, (rho, lists))| {
+                || (CellBlock::default(), BlockCache::default()),
+                |(block, bblocks), (c, (rho, lists))| {
                     lists.starts.clear();
                     // Keep the list storage close to what the last step needed: a Vec grown by
                     // doubling would hold up to twice the neighbours (measured 352 B/particle of
@@ -96,7 +96,8 @@ impl Simulation {
                             lists
                                 .boundary_starts
                                 .push(lists.boundary_slots.len() as u32);
-                            bblock.load(b.grid(), b.positions(), b.grid().bin_at(x[i]));
+                            let bblock =
+                                bblocks.get(b.grid(), b.positions(), b.grid().bin_at(x[i]));
                             let solids = (b.positions(), b.volumes());
                             let out = &mut lists.boundary_slots;
                             let sum = match kernel {
