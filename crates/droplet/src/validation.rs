@@ -705,7 +705,7 @@ pub fn oscillating_drop(
     let period_ref = 2.0 * std::f64::consts::PI / (8.0 * sigma / (rho * radius.powi(3))).sqrt();
     let text = format!(
         "version = 1\n[simulation]\nparticle_spacing = {spacing}\nsupport_radius = {}\ntime_step = 5e-4\n\
-         [material]\nstiffness = 100.0\nviscosity = 0.2\nsurface_tension = {sigma}\nsurface_threshold = {}\n{}\
+         [material]\nstiffness = 100.0\nviscosity = {DROP_VISCOSITY}\nsurface_tension = {sigma}\nsurface_threshold = {}\n{}\
          [container]\nsize = 0.6\n[gravity]\nmode = \"off\"\n\
          [[fluid]]\nshape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = {radius}\n",
         2.0 * spacing,
@@ -736,39 +736,55 @@ pub fn oscillating_drop(
     let settled = settling.frame();
     let x: Vec<glam::Vec3A> = settled.positions.iter().map(|&p| p.into()).collect();
     let c = x.iter().fold(glam::Vec3A::ZERO, |a, &p| a + p) / x.len().max(1) as f32;
-    let eps = 0.5; // 1/s: initial amplitude of the mode-2 flow (0.05 m/s at the surface)
-    let v: Vec<glam::Vec3A> = x
-        .iter()
-        .zip(&settled.velocities)
-        .map(|(&p, &v)| {
-            let d = p - c;
-            glam::Vec3A::from(v) + glam::Vec3A::new(-d.x, -d.y, 2.0 * d.z) * eps
-        })
-        .collect();
-    let mut sim = match setup(x, v) {
-        Ok(sim) => sim,
+    // The mode-2 flow of strain rate `eps` (1/s) added to what the drop kept from settling,
+    // run for the case's periods: the simulation at its end, the deformation series and
+    // how the run ended.
+    let ring = |eps: f32| {
+        let v: Vec<glam::Vec3A> = x
+            .iter()
+            .zip(&settled.velocities)
+            .map(|(&p, &v)| {
+                let d = p - c;
+                glam::Vec3A::from(v) + glam::Vec3A::new(-d.x, -d.y, 2.0 * d.z) * eps
+            })
+            .collect();
+        let mut sim = setup(x.clone(), v)?;
+        let mut simulated = Vec::new();
+        let result = run_until(sim.as_mut(), periods * period_ref, |s| {
+            if s.step_count() % 20 == 0 {
+                // Second moments about the centre of mass: <z^2> - (<x^2> + <y^2>) / 2,
+                // smooth where the extents are dominated by single surface particles.
+                let c = s.diagnostics().center_of_mass;
+                let (mut zz, mut xy) = (0.0f64, 0.0f64);
+                for p in positions(s) {
+                    let (dx, dy, dz) = (p.x as f64 - c[0], p.y as f64 - c[1], p.z as f64 - c[2]);
+                    zz += dz * dz;
+                    xy += 0.5 * (dx * dx + dy * dy);
+                }
+                let n = s.len() as f64;
+                simulated.push((s.time(), (zz - xy) / n));
+            }
+        });
+        Ok((sim, simulated, result))
+    };
+    // eps = 0.5 1/s (0.1 m/s at the poles) swings the drop out to about 35 % of R along z at
+    // Rayleigh's frequency, far outside the linear law; eps = 0.1 (7 %) is inside it.
+    let (sim, simulated, result) = match ring(0.5) {
+        Ok(run) => run,
         Err(e) => return refused("oscillating_drop", solver, e),
     };
-    let mut simulated = Vec::new();
-    let result = run_until(sim.as_mut(), periods * period_ref, |s| {
-        if s.step_count() % 20 == 0 {
-            // Second moments about the centre of mass: <z^2> - (<x^2> + <y^2>) / 2, smooth
-            // where the extents are dominated by single surface particles.
-            let c = s.diagnostics().center_of_mass;
-            let (mut zz, mut xy) = (0.0f64, 0.0f64);
-            for p in positions(s) {
-                let (dx, dy, dz) = (p.x as f64 - c[0], p.y as f64 - c[1], p.z as f64 - c[2]);
-                zz += dz * dz;
-                xy += 0.5 * (dx * dx + dy * dy);
-            }
-            let n = s.len() as f64;
-            simulated.push((s.time(), (zz - xy) / n));
-        }
-    });
+    let (small_sim, small, small_result) = match ring(SMALL_DROP_STRAIN_RATE) {
+        Ok(run) => run,
+        Err(e) => return refused("oscillating_drop", solver, e),
+    };
     let mut out = report("oscillating_drop", solver, sim.as_ref());
     if let Err(e) = result {
         out.failure = Some(e.to_string());
+    } else if let Err(e) = small_result {
+        out.failure = Some(format!("small swing: {e}"));
     }
+    drop(small_sim);
+    let small_extrema = oscillation_extrema(&small, EXTREMA_HYSTERESIS);
     // The deformation starts at zero growing (z elongates), so successive zero crossings
     // are half a period apart; the period is twice the mean spacing of the crossings.
     let crossings = oscillation_crossings(&simulated, CROSSING_FLOOR);
@@ -795,16 +811,55 @@ pub fn oscillating_drop(
             reference: Some(0.5 * period_ref),
             tolerance: Some(0.10),
         },
+        // Inside the linear regime, from the extrema (the drop may swing about an offset
+        // it keeps; docs/surface-tension.md, "The cause").
+        Metric {
+            name: format!("mode-2 period at eps = {SMALL_DROP_STRAIN_RATE} 1/s (s)"),
+            value: period_from_extrema(&small_extrema).unwrap_or(f64::INFINITY),
+            reference: Some(period_ref),
+            tolerance: Some(0.10),
+        },
     ];
-    out.series.push(Series {
-        name: "oscillating_drop_deformation".into(),
-        x_label: "time (s)".into(),
-        y_label: "<z^2> - (<x^2> + <y^2>)/2 (m^2)".into(),
-        simulated,
-        reference: Vec::new(),
-    });
+    // Linear theory for each swing: D = (6 eps R^2 / 5) / omega sin(omega t) e^(-t / tau),
+    // the initial rate of the uniform ball's second moments over Rayleigh's omega, damped
+    // at Lamb's rate 1 / tau = 5 nu / R^2 (nu = 0.2 Pa s / rho).
+    let omega = 2.0 * std::f64::consts::PI / period_ref;
+    let damping = 5.0 * (DROP_VISCOSITY / rho) / (radius * radius);
+    let linear = |eps: f64, series: &[(f64, f64)]| -> Vec<(f64, f64)> {
+        let amplitude = 6.0 * eps * radius * radius / 5.0 / omega;
+        series
+            .iter()
+            .map(|&(t, _)| (t, amplitude * (omega * t).sin() * (-damping * t).exp()))
+            .collect()
+    };
+    let references = [
+        linear(0.5, &simulated),
+        linear(SMALL_DROP_STRAIN_RATE as f64, &small),
+    ];
+    for ((name, simulated), reference) in [
+        ("oscillating_drop_deformation", simulated),
+        ("oscillating_drop_deformation_small_swing", small),
+    ]
+    .into_iter()
+    .zip(references)
+    {
+        out.series.push(Series {
+            name: name.into(),
+            x_label: "time (s)".into(),
+            y_label: "<z^2> - (<x^2> + <y^2>)/2 (m^2)".into(),
+            simulated,
+            reference,
+        });
+    }
     out
 }
+
+/// Strain rate (1/s) of the oscillating drop's second, small swing: a linear amplitude
+/// of 4.2e-4 m^2, the poles 7 % out (the first swing's 0.5 1/s takes them 35 % out).
+pub const SMALL_DROP_STRAIN_RATE: f32 = 0.1;
+
+/// Dynamic viscosity of the oscillating drop (Pa s).
+const DROP_VISCOSITY: f64 = 0.2;
 
 /// Fraction of the first lobe's largest |deformation| below which a lobe is taken for
 /// noise by [`oscillation_crossings`].
@@ -856,6 +911,58 @@ pub fn oscillation_crossings(series: &[(f64, f64)], floor: f64) -> Vec<f64> {
     crossings
 }
 
+/// The times of the alternating maxima and minima of an oscillation's series `(t, value)`,
+/// by peak detection with hysteresis: an extremum counts once the series has moved back
+/// from it by `hysteresis` times the largest |value - first value|. Unlike
+/// [`oscillation_crossings`] it does not need the oscillation to be about zero: a drop
+/// that sets (keeps part of its deformation) swings about a drifting offset. Successive
+/// extrema are half a period apart; a lobe smaller than the hysteresis is not seen.
+pub fn oscillation_extrema(series: &[(f64, f64)], hysteresis: f64) -> Vec<f64> {
+    let Some(&(_, first)) = series.first() else {
+        return Vec::new();
+    };
+    let scale = series
+        .iter()
+        .fold(0.0f64, |m, s| m.max((s.1 - first).abs()));
+    let band = hysteresis * scale;
+    let mut extrema = Vec::new();
+    // The candidate extremum (t, value) and whether it is a maximum.
+    let mut candidate = series[0];
+    let mut rising: Option<bool> = None;
+    for &(t, v) in &series[1..] {
+        match rising {
+            None => {
+                // The first move beyond the band sets the direction.
+                if (v - first).abs() > band {
+                    rising = Some(v > first);
+                    candidate = (t, v);
+                }
+            }
+            Some(up) => {
+                if (up && v > candidate.1) || (!up && v < candidate.1) {
+                    candidate = (t, v);
+                } else if (candidate.1 - v).abs() > band {
+                    extrema.push(candidate.0);
+                    rising = Some(!up);
+                    candidate = (t, v);
+                }
+            }
+        }
+    }
+    extrema
+}
+
+/// Twice the mean spacing of successive extrema ([`oscillation_extrema`]), with at least
+/// three of them (a whole period).
+pub fn period_from_extrema(extrema: &[f64]) -> Option<f64> {
+    (extrema.len() >= 3)
+        .then(|| 2.0 * (extrema[extrema.len() - 1] - extrema[0]) / (extrema.len() - 1) as f64)
+}
+
+/// Hysteresis of [`oscillation_extrema`] for the oscillating drop: a tenth of its largest
+/// swing, as [`CROSSING_FLOOR`] is for its crossings.
+pub const EXTREMA_HYSTERESIS: f64 = 0.1;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -874,6 +981,39 @@ mod tests {
                 )
             })
             .collect()
+    }
+
+    #[test]
+    fn extrema_find_the_period_of_a_swing_about_a_drifting_offset() {
+        // A drop that sets: the swing decays about an offset that grows, so it never crosses
+        // zero after its first half period; the extrema still come every half period.
+        let series: Vec<(f64, f64)> = ringing(1.6, 3.0, 0.01, 6.0)
+            .into_iter()
+            .map(|(t, v)| (t, v + 1.0 - (-2.0 * t).exp()))
+            .collect();
+        assert!(oscillation_crossings(&series, CROSSING_FLOOR).len() <= 1);
+        let extrema = oscillation_extrema(&series, EXTREMA_HYSTERESIS);
+        assert!(extrema.len() >= 4, "{extrema:?}");
+        let period = period_from_extrema(&extrema).expect("a whole period");
+        assert!(
+            (period - 1.6).abs() < 0.05 * 1.6,
+            "{period} from {extrema:?}"
+        );
+        // Without a whole period there is no period.
+        assert_eq!(period_from_extrema(&extrema[..2]), None);
+    }
+
+    #[test]
+    fn extrema_ignore_a_wobble_inside_the_hysteresis() {
+        // A 3 % wobble at 37 rad/s on a slow swing: only the swing's extrema count.
+        let extrema = oscillation_extrema(&ringing(2.0, 50.0, 0.03, 4.6), EXTREMA_HYSTERESIS);
+        // (The wobble's slope moves each extremum by up to 0.11 s.)
+        assert_eq!(extrema.len(), 4, "{extrema:?}");
+        for (k, e) in extrema.iter().enumerate() {
+            assert!((e - (0.5 + k as f64)).abs() < 0.12, "{extrema:?}");
+        }
+        let period = period_from_extrema(&extrema).expect("a whole period");
+        assert!((period - 2.0).abs() < 0.03 * 2.0, "{period}");
     }
 
     #[test]

@@ -66,15 +66,18 @@ fn the_seed_solver_rounds_the_zero_gravity_cube() {
     assert!(r.passed(), "{:?}", r.metrics);
 }
 
-/// Issue #14 item 3 for akinci2013 at the quick resolution: the WCSPH drop, settled at rest
-/// first, rings at Rayleigh's period within 10 % (measured 2.17 s against 2.22 s, from its
-/// first two zero crossings), and its deformation crosses zero four times in 2.25 periods.
-/// The two later crossings are below the noise floor of `oscillation_crossings` (a tenth
-/// of the first swing; the drop damps by about 2.5 per half swing) and do not count in the
-/// period; the first half swing is slow (1.30 s against 1.11 s) and the full resolution
-/// misses: docs/surface-tension.md.
+/// Issue #14 item 3 for akinci2013 at the quick resolution, the case's large swing (eps =
+/// 0.5 1/s, the poles 35 % out): the WCSPH drop, settled at rest first, rings at Rayleigh's
+/// period within 10 % (measured 2.17 s against 2.22 s, from its first two zero crossings),
+/// and its deformation crosses zero four times in 2.25 periods. The two later crossings are
+/// below the noise floor of `oscillation_crossings` (a tenth of the first swing; the drop
+/// damps by about 2.5 per half swing) and do not count in the period. This is a guard on the
+/// model's large-amplitude behaviour, not a pass of Rayleigh's linear law: the small swing
+/// of the same case (eps = 0.1, the third metric) rings about 20 % fast, because
+/// Akinci's bulk cohesion makes the settled ball a soft elastic-plastic solid
+/// (docs/surface-tension.md, "The cause").
 #[test]
-fn the_wcsph_drop_rings_at_rayleighs_period() {
+fn the_wcsph_drop_rings_at_rayleighs_period_on_its_large_swing() {
     let r = run_case(
         "oscillating_drop",
         PressureSolver::Wcsph,
@@ -90,8 +93,16 @@ fn the_wcsph_drop_rings_at_rayleighs_period() {
     let period = r
         .metrics
         .iter()
-        .find(|m| m.name.starts_with("mode-2 period"))
+        .find(|m| m.name == "mode-2 period (s)")
         .expect("period metric");
+    let small = r
+        .metrics
+        .iter()
+        .find(|m| m.name.starts_with("mode-2 period at eps"))
+        .expect("small-swing period metric");
+    eprintln!("small swing: period {:.3} s", small.value);
+    // The small swing rings (a whole period of extrema), whatever its period.
+    assert!(small.value.is_finite(), "{small:?}");
     eprintln!(
         "zero crossings {all:?}, above the floor {kept:?}; period {:.3} s against {:?} s",
         period.value, period.reference
