@@ -11,6 +11,7 @@ model's mechanical surface tension sigma_m.
 usage: akinci_pressure.py SOLVER SIGMA SPACING R1,R2,... [DURATION [WINDOW]]
   DURATION (default 1.5 s) at rest, the virials averaged over the last WINDOW (default
   0.5 s), one sample every 100 steps.
+  VISCOSITY (environment, Pa s, default 2.0) of the drops.
   SOLVER wcsph (consistent), dfsph or muller2003 (their pressure fields do not balance the
   cohesion to better than tens of pascal, see docs/surface-tension.md). Needs the droplet
   Python module (pip install ./crates/droplet-py) and numpy.
@@ -28,6 +29,10 @@ W = float(sys.argv[6]) if len(sys.argv) > 6 else 0.5
 # The engine's akinci2013::SURFACE_STRESS_PER_ENERGY: gamma = sigma / (2.93 e) since
 # 2026-12-18 (this script measured the factor with gamma = sigma / e before).
 STRESS_PER_ENERGY = 2.93
+# Dynamic viscosity of the drops (Pa s; environment VISCOSITY, default 2.0): with it the
+# settled packing locks (docs/surface-tension.md, "The cause"); 0 leaves it fluid.
+import os
+VISCOSITY = float(os.environ.get("VISCOSITY", "2.0"))
 h = 2 * s; rho0 = 1000.0
 def poly6_grad(d, r2):
     q = np.clip(h*h - r2, 0, None)
@@ -45,7 +50,7 @@ support_radius = {h}
 time_step = 5e-4
 [material]
 stiffness = 100.0
-viscosity = 2.0
+viscosity = {VISCOSITY}
 surface_tension = {sigma}
 surface_tension_method = "akinci2013"
 surface_threshold = {0.3/h}
