@@ -180,11 +180,23 @@ impl DfsphInput<'_> {
     /// $g = \rho_0 A(d)\,n$ (what a half space of boundary particles would contribute as
     /// $\sum_b \Psi_b \nabla W_{ib}$) and the wall velocity `w`; then each boundary
     /// particle with $g = \Psi_k \nabla W_{ik}$ (from `gradients`) and its velocity.
-    #[inline]
+    #[cfg(test)]
     fn for_each_wall(
         &self,
         gradients: &PairGradients,
         i: usize,
+        x: Vec3A,
+        f: impl FnMut(Vec3A, Vec3A),
+    ) {
+        self.for_each_solid(gradients.boundary(self.neighbours.chunks(), i), x, f);
+    }
+
+    /// [`Self::for_each_wall`] with the particle's boundary pairs given: their slots and
+    /// $g_b$, in list order.
+    #[inline]
+    fn for_each_solid(
+        &self,
+        (slots, g): (&[u32], &[glam::Vec3]),
         x: Vec3A,
         mut f: impl FnMut(Vec3A, Vec3A),
     ) {
@@ -196,7 +208,6 @@ impl DfsphInput<'_> {
         }
         if let Some(b) = self.boundary {
             let vb = b.velocities();
-            let (slots, g) = gradients.boundary(self.neighbours.chunks(), i);
             for (&k, &g) in slots.iter().zip(g) {
                 f(g.into(), vb[k as usize]);
             }
@@ -211,71 +222,77 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
     let n = input.x.len();
     scratch.resize(n);
     let lists = input.neighbours.chunks();
-    let PairGradients { fluid, boundary } = &mut scratch.gradients;
+    let floor = alpha_floor(input.mass, &input.kernel);
+    let DfsphScratch {
+        gradients: PairGradients { fluid, boundary },
+        alpha,
+        grad_sum,
+        solid_sum,
+        solid_rate,
+        ..
+    } = scratch;
     fluid.resize_with(lists.len(), Default::default);
     boundary.resize_with(lists.len(), Vec::new);
-    // The pair gradients, chunk by chunk of the lists.
-    (&mut fluid[..], &mut boundary[..], lists)
-        .into_par_iter()
-        .enumerate()
-        .for_each(|(c, (gf, gb, l))| {
-            gf.clear();
-            gb.clear();
-            let first = c * LIST_CHUNK;
-            for k in 0..(n - first).min(LIST_CHUNK) {
-                let x_i = input.x[first + k];
-                let r = l.starts[k] as usize..l.starts[k + 1] as usize;
-                push_gradients(&input.kernel, x_i, input.x, &l.slots[r], |_| 1.0, gf);
-                if let (Some(b), false) = (input.boundary, l.boundary_starts.is_empty()) {
-                    let volume = b.volumes();
-                    let r = l.boundary_starts[k] as usize..l.boundary_starts[k + 1] as usize;
-                    let weight = |kb: usize| input.rest_density * volume[kb];
-                    push_gradients(
-                        &input.kernel,
-                        x_i,
-                        b.positions(),
-                        &l.boundary_slots[r],
-                        weight,
-                        gb,
-                    );
-                }
-            }
-        });
-    let gradients = &scratch.gradients;
-    let floor = alpha_floor(input.mass, &input.kernel);
-    let arrays = (
-        &mut scratch.alpha[..],
-        &mut scratch.grad_sum[..],
-        &mut scratch.solid_sum[..],
-        &mut scratch.solid_rate[..],
+    // The pair gradients chunk by chunk of the lists, and each particle's sums from its
+    // gradients just written (still in cache; the same sums in the same order as a second
+    // pass over the stored gradients).
+    let sums = (
+        alpha.par_chunks_mut(LIST_CHUNK),
+        grad_sum.par_chunks_mut(LIST_CHUNK),
+        solid_sum.par_chunks_mut(LIST_CHUNK),
+        solid_rate.par_chunks_mut(LIST_CHUNK),
     );
-    arrays
+    (&mut fluid[..], &mut boundary[..], lists, sums)
         .into_par_iter()
         .enumerate()
-        .with_min_len(CHUNK)
-        .for_each(|(i, (alpha, grad_sum, solid_sum, solid_rate))| {
-            let mut sum_grad = Vec3A::ZERO;
-            let mut sum_sq = 0.0;
-            for g in gradients.fluid(lists, i).gradients() {
-                let g = g * input.mass;
-                sum_grad += g;
-                sum_sq += g.length_squared();
-            }
-            let (mut solids, mut rate) = (Vec3A::ZERO, 0.0);
-            input.for_each_wall(gradients, i, input.x[i], |g, w| {
-                sum_grad += g;
-                solids += g;
-                rate += w.dot(g);
-            });
-            (*solid_sum, *solid_rate) = (solids, rate);
-            let denominator = sum_grad.length_squared() + sum_sq;
-            *grad_sum = sum_grad;
-            *alpha = if denominator > floor {
-                1.0 / denominator
-            } else {
-                0.0
-            };
-        });
+        .for_each(
+            |(c, (gf, gb, l, (alpha, grad_sum, solid_sum, solid_rate)))| {
+                gf.clear();
+                gb.clear();
+                let first = c * LIST_CHUNK;
+                let with_boundary = input.boundary.is_some() && !l.boundary_starts.is_empty();
+                for k in 0..(n - first).min(LIST_CHUNK) {
+                    let x_i = input.x[first + k];
+                    let r = l.starts[k] as usize..l.starts[k + 1] as usize;
+                    let from = gf.len();
+                    push_gradients(&input.kernel, x_i, input.x, &l.slots[r], |_| 1.0, gf);
+                    let boundary_pairs = match input.boundary {
+                        Some(b) if with_boundary => {
+                            let volume = b.volumes();
+                            let r =
+                                l.boundary_starts[k] as usize..l.boundary_starts[k + 1] as usize;
+                            let weight = |kb: usize| input.rest_density * volume[kb];
+                            let from = gb.len();
+                            let slots = &l.boundary_slots[r];
+                            push_gradients(&input.kernel, x_i, b.positions(), slots, weight, gb);
+                            (slots, &gb[from..])
+                        }
+                        _ => (&[][..], &[][..]),
+                    };
+                    let mut sum_grad = Vec3A::ZERO;
+                    let mut sum_sq = 0.0;
+                    for g in gf.gradients_from(from) {
+                        let g = g * input.mass;
+                        sum_grad += g;
+                        sum_sq += g.length_squared();
+                    }
+                    let (mut solids, mut rate) = (Vec3A::ZERO, 0.0);
+                    input.for_each_solid(boundary_pairs, x_i, |g, w| {
+                        sum_grad += g;
+                        solids += g;
+                        rate += w.dot(g);
+                    });
+                    (solid_sum[k], solid_rate[k]) = (solids, rate);
+                    let denominator = sum_grad.length_squared() + sum_sq;
+                    grad_sum[k] = sum_grad;
+                    alpha[k] = if denominator > floor {
+                        1.0 / denominator
+                    } else {
+                        0.0
+                    };
+                }
+            },
+        );
 }
 
 /// The smallest denominator of $\alpha_i$ that gets a factor: a particle with (almost) no

@@ -45,12 +45,6 @@ impl Pairs<'_> {
         Vec3A::new(self.x[k], self.y[k], self.z[k])
     }
 
-    /// The pairs' gradients, in order.
-    #[inline(always)]
-    pub fn gradients(&self) -> impl Iterator<Item = Vec3A> + '_ {
-        (0..self.slots.len()).map(|k| self.gradient(k))
-    }
-
     #[inline(always)]
     fn lanes(&self, k: usize) -> [wide::f32x4; 3] {
         let load = |c: &[Real]| {
@@ -148,6 +142,20 @@ pub(super) trait GradientSink {
     fn push_one(&mut self, g: Vec3A);
 }
 
+impl Components {
+    /// Pairs stored so far.
+    #[inline(always)]
+    pub(super) fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    /// The gradients from pair `from` on, in order.
+    #[inline(always)]
+    pub(super) fn gradients_from(&self, from: usize) -> impl Iterator<Item = Vec3A> + '_ {
+        (from..self.x.len()).map(|k| Vec3A::new(self.x[k], self.y[k], self.z[k]))
+    }
+}
+
 impl GradientSink for Components {
     #[inline(always)]
     fn push_lanes(&mut self, x: wide::f32x4, y: wide::f32x4, z: wide::f32x4) {
@@ -194,7 +202,7 @@ impl PairGradients {
     }
 
     /// Boundary particles near `slot` with their $g_b$ (empty without boundary particles).
-    #[inline(always)]
+    #[cfg(test)]
     pub(super) fn boundary<'g>(
         &'g self,
         lists: &'g [ChunkNeighbours],
