@@ -92,6 +92,30 @@ def make_scene(blocks, spacing, method, gamma, nu, dt):
 CROSSING_FLOOR = 0.1  # droplet::validation::CROSSING_FLOOR
 
 
+EXTREMA_HYSTERESIS = 0.1  # droplet::validation::EXTREMA_HYSTERESIS
+
+
+def oscillation_extrema(series, hysteresis):
+    """Times of the alternating extrema, by peak detection with hysteresis (a move back
+    by `hysteresis` of the largest |value - first value|), as
+    droplet::validation::oscillation_extrema: works about a drifting offset."""
+    if not series:
+        return []
+    first = series[0][1]
+    band = hysteresis * max(abs(v - first) for _, v in series)
+    out, cand, rising = [], series[0], None
+    for t, v in series[1:]:
+        if rising is None:
+            if abs(v - first) > band:
+                rising, cand = v > first, (t, v)
+        elif (rising and v > cand[1]) or (not rising and v < cand[1]):
+            cand = (t, v)
+        elif abs(cand[1] - v) > band:
+            out.append(cand[0])
+            rising, cand = not rising, (t, v)
+    return out
+
+
 def oscillation_crossings(series, floor):
     """The rule of droplet::validation::oscillation_crossings: the zero crossings from
     where the series first reaches max(floor, 0.05) of its largest |value|, up to the
@@ -133,6 +157,8 @@ def main():
                     help="Akinci 2013 coefficient (Droplet's for sigma = 1 N/m, h = 0.025 m)")
     ap.add_argument("--sigma", type=float, default=1.0, help="for Rayleigh's period only")
     ap.add_argument("--nu", type=float, default=2e-4, help="kinematic viscosity (m^2/s)")
+    ap.add_argument("--eps", type=float, default=0.5,
+                    help="strain rate of the mode-2 flow (1/s; 0.1 is the validation's small swing)")
     ap.add_argument("--duration", type=float, default=3.0)
     ap.add_argument("--dt", type=float, default=1e-3)
     ap.add_argument("--every", type=float, default=0.05)
@@ -163,7 +189,8 @@ def main():
         if i < n:
             x, y, z = positions[i]
             fluid.setPosition(i, [x, y, z])
-            flow = [-0.5 * x, -0.5 * y, 1.0 * z] if args.settle <= 0.0 else [0.0, 0.0, 0.0]
+            e = args.eps
+            flow = [-e * x, -e * y, 2 * e * z] if args.settle <= 0.0 else [0.0, 0.0, 0.0]
             fluid.setVelocity(i, flow)
         else:
             fluid.setPosition(i, parked(i - n, support))
@@ -182,7 +209,8 @@ def main():
             for i in range(n):
                 x, y, z = (float(q) - c0 for q, c0 in zip(fluid.getPosition(i), c))
                 v = [float(q) for q in fluid.getVelocity(i)]
-                fluid.setVelocity(i, [v[0] - 0.5 * x, v[1] - 0.5 * y, v[2] + 1.0 * z])
+                e = args.eps
+                fluid.setVelocity(i, [v[0] - e * x, v[1] - e * y, v[2] + 2 * e * z])
             series.append((0.0, d))
             json_out.write(json.dumps({"code": "splishsplash", "settled": args.settle,
                                        "deformation": d}) + "\n")
@@ -202,6 +230,9 @@ def main():
     crossings = oscillation_crossings(series, CROSSING_FLOOR)
     period = (2.0 * (crossings[-1] - crossings[0]) / (len(crossings) - 1)
               if len(crossings) >= 2 else None)
+    extrema = oscillation_extrema(series, EXTREMA_HYSTERESIS)
+    extrema_period = (2.0 * (extrema[-1] - extrema[0]) / (len(extrema) - 1)
+                      if len(extrema) >= 3 else None)
     rayleigh = 2.0 * math.pi / math.sqrt(8.0 * args.sigma / (RHO_0 * RADIUS ** 3))
     peak = max(series, key=lambda s: s[1])
     record = {
@@ -214,7 +245,8 @@ def main():
         **common.particle_report(sim, fluid), "dt": args.dt, "steps": taken,
         "peak": {"t": peak[0], "deformation": peak[1]},
         "zero_crossings": crossings, "all_zero_crossings": every_crossing,
-        "period": period, "rayleigh_period": rayleigh,
+        "period": period, "rayleigh_period": rayleigh, "eps": args.eps,
+        "extrema": extrema, "extrema_period": extrema_period,
         "threads": common.threads(), "wall_seconds": round(wall_seconds, 2),
     }
     common.emit(base, out_dir, json_out, record)

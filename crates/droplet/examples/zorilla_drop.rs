@@ -225,6 +225,17 @@ fn ring(s: &Scene, x: Vec<Vec3A>, duration: f64, period_ref: f64) {
             .collect::<Vec<_>>()
             .join(", ")
     };
+    let extrema =
+        droplet::validation::oscillation_extrema(&series, droplet::validation::EXTREMA_HYSTERESIS);
+    let extrema_period = droplet::validation::period_from_extrema(&extrema);
+    println!(
+        "extrema [{}] s; period from them {}",
+        text(&extrema),
+        extrema_period.map_or("none".into(), |p| format!(
+            "{p:.3} s ({:+.1} %)",
+            100.0 * (p / period_ref - 1.0)
+        ))
+    );
     println!(
         "peak {peak:.3e} m^2 at {peak_t:.2} s; zero crossings [{}] s (all: [{}]); period {} (Rayleigh {period_ref:.3} s, first crossing {:.3} s); {} steps, {:.1} s wall",
         text(&crossings),
