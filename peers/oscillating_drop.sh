@@ -44,7 +44,7 @@ OMP_NUM_THREADS=2 LD_PRELOAD=/lib/x86_64-linux-gnu/libGLdispatch.so.0 \
   --eps "$EPS" --nu "$NU" \
   2>/dev/null | tee -a "$OUT" >"$TMP/sph.jsonl"
 
-echo "Droplet $SOLVER: $(grep '^peak' "$TMP/droplet.txt")"
+echo "Droplet $SOLVER: $(grep '^peak' "$TMP/droplet.txt"); $(grep '^extrema' "$TMP/droplet.txt")"
 python3 - "$TMP/sph.jsonl" "$SOLVER" <<'EOF'
 import json, sys
 rows = [json.loads(line) for line in open(sys.argv[1])]
