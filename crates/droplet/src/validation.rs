@@ -238,7 +238,9 @@ pub fn known_deviation(
              (oscillates about a lasting prolate offset). Akinci's cohesion between interior \
              pairs presses the ball at 300-350 Pa and locks its packing into a soft, \
              elastic-plastic solid; with the cohesion kept to the surface layer (an experiment \
-             not kept) the drop rings smoothly and does not set (docs/surface-tension.md, \
+             not kept) the drop rings smoothly and does not set. SPlisHSPlasH 2.19's Akinci drop on \
+             the same small swing rings 31 % fast (WCSPH) and 33 % fast (DFSPH) at the same \
+             viscosity (peers/oscillating_drop.sh with EPS=0.1; docs/surface-tension.md, \
              \"The cause\")."
         }
         ("oscillating_drop", _, _) => {
@@ -250,8 +252,10 @@ pub fn known_deviation(
              then prolate at 3-5e-4 m^2: neither code's DFSPH rings on this case. The prolate \
              set is plastic: Akinci's bulk cohesion locks the packing (at eps = 0.1 1/s the \
              quick DFSPH drop swings about a growing prolate offset; with the cohesion kept to \
-             the surface layer, an experiment not kept, it rings with no set; \
-             docs/surface-tension.md, \"The cause\")."
+             the surface layer, an experiment not kept, it rings with no set). On the small swing \
+             SPlisHSPlasH's DFSPH rings 33 % fast (1.48 s), Droplet's 26 % (1.64 s); at nu = 0 \
+             both ring slow and cross zero within 0.02 s of each other (docs/surface-tension.md, \
+             \"The cause\")."
         }
         _ => return None,
     })
