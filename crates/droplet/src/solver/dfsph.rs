@@ -219,6 +219,13 @@ impl DfsphInput<'_> {
 /// $\alpha_i$): `alpha[i]` $= 1 / (|\sum_j m_j \nabla W_{ij} + \sum_b g_b|^2 + \sum_j |m_j \nabla W_{ij}|^2)$,
 /// zero where the denominator is tiny (an isolated particle).
 pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
+    compute_alpha_and_rate(input, None, scratch);
+}
+
+/// [`compute_alpha`], and with velocities `v` also each particle's density rate
+/// $D\rho_i/Dt$ of `v` into `excess` (as [`density_rate`] sums it: the divergence solve's
+/// source before its $\Delta t$), from the pair gradients as they are written.
+pub fn compute_alpha_and_rate(input: &DfsphInput, v: Option<&[Vec3A]>, scratch: &mut DfsphScratch) {
     let n = input.x.len();
     scratch.resize(n);
     let lists = input.neighbours.chunks();
@@ -229,6 +236,7 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
         grad_sum,
         solid_sum,
         solid_rate,
+        excess,
         ..
     } = scratch;
     fluid.resize_with(lists.len(), Default::default);
@@ -241,12 +249,13 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
         grad_sum.par_chunks_mut(LIST_CHUNK),
         solid_sum.par_chunks_mut(LIST_CHUNK),
         solid_rate.par_chunks_mut(LIST_CHUNK),
+        excess.par_chunks_mut(LIST_CHUNK),
     );
     (&mut fluid[..], &mut boundary[..], lists, sums)
         .into_par_iter()
         .enumerate()
         .for_each(
-            |(c, (gf, gb, l, (alpha, grad_sum, solid_sum, solid_rate)))| {
+            |(c, (gf, gb, l, (alpha, grad_sum, solid_sum, solid_rate, excess)))| {
                 gf.clear();
                 gb.clear();
                 let first = c * LIST_CHUNK;
@@ -255,7 +264,8 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
                     let x_i = input.x[first + k];
                     let r = l.starts[k] as usize..l.starts[k + 1] as usize;
                     let from = gf.len();
-                    push_gradients(&input.kernel, x_i, input.x, &l.slots[r], |_| 1.0, gf);
+                    let slots = &l.slots[r];
+                    push_gradients(&input.kernel, x_i, input.x, slots, |_| 1.0, gf);
                     let boundary_pairs = match input.boundary {
                         Some(b) if with_boundary => {
                             let volume = b.volumes();
@@ -283,6 +293,14 @@ pub fn compute_alpha(input: &DfsphInput, scratch: &mut DfsphScratch) {
                         rate += w.dot(g);
                     });
                     (solid_sum[k], solid_rate[k]) = (solids, rate);
+                    if let Some(v) = v {
+                        // density_rate's sum, term for term.
+                        let v_i = v[first + k];
+                        let pairs = gf.pairs_from(slots, from);
+                        excess[k] = input.mass * difference_dot_sum(&pairs, v, v_i)
+                            + v_i.dot(solids)
+                            - rate;
+                    }
                     let denominator = sum_grad.length_squared() + sum_sq;
                     grad_sum[k] = sum_grad;
                     alpha[k] = if denominator > floor {
@@ -498,7 +516,25 @@ pub fn divergence_solve(
         ..
     } = scratch;
     let terms = (&*gradients, (&solid_sum[..], &solid_rate[..]));
-    set_excess(input, terms, v, excess, |_, rate| dt * rate);
+    set_excess(input, terms, v, excess, |_, rate| rate);
+    divergence_solve_from_rate(input, params, dt, v, scratch, coupling)
+}
+
+/// [`divergence_solve`] with the density rates of `v` already in `scratch.excess`
+/// ([`compute_alpha_and_rate`]).
+pub fn divergence_solve_from_rate(
+    input: &DfsphInput,
+    params: &IterativeParams,
+    dt: Real,
+    v: &mut [Vec3A],
+    scratch: &mut DfsphScratch,
+    coupling: &mut dyn Coupling,
+) -> SolveReport {
+    scratch
+        .excess
+        .par_iter_mut()
+        .with_min_len(CHUNK)
+        .for_each(|e| *e *= dt);
     let limits = (params.divergence_tolerance, 1, params.max_iterations);
     let resolved = |i: usize| {
         input.neighbours.of(i).len() + input.neighbours.boundary_of(i).len()
@@ -726,7 +762,7 @@ mod tests {
     /// pair-by-pair sum $\sum_j m (v_i - v_j) \cdot \nabla W_{ij} + \sum_b (v_i - v_b) \cdot g_b$,
     /// for water on particle walls and for plane walls of a turning box (moving solids).
     #[test]
-    fn the_density_rate_counts_every_solid_with_its_velocity() {
+    fn the_density_rate_counts_every_solid_with_its_velocity_and_the_factor_pass_sums_it_alike() {
         let text = "version = 1\n[simulation]\nparticle_spacing = 0.02\ntime_step = 0.002\n\
                     [solver]\npressure = \"dfsph\"\nadaptive_time_step = false\n\
                     [boundary]\nwalls = \"WALLS\"\n[container]\nsize = 0.2\n\
@@ -782,6 +818,15 @@ mod tests {
                 with_solids > 0 && moving > 0,
                 "{walls}: {with_solids} {moving}"
             );
+            // The factor pass's rates (the divergence solve's source) are these, bit for
+            // bit, and its factors the same with or without them.
+            let mut fused = DfsphScratch::default();
+            compute_alpha_and_rate(&input, Some(&v), &mut fused);
+            for i in 0..input.x.len() {
+                let rate = density_rate(&input, &scratch.gradients, scratch.solids(), &v, i);
+                assert_eq!(fused.excess[i].to_bits(), rate.to_bits(), "{walls}, {i}");
+                assert_eq!(fused.alpha[i].to_bits(), scratch.alpha[i].to_bits());
+            }
         }
     }
 

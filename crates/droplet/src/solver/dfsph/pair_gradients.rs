@@ -149,6 +149,17 @@ impl Components {
         self.x.len()
     }
 
+    /// The pairs from pair `from` on, with their neighbours' `slots` (as many).
+    #[inline(always)]
+    pub(super) fn pairs_from<'g>(&'g self, slots: &'g [u32], from: usize) -> Pairs<'g> {
+        Pairs {
+            slots,
+            x: &self.x[from..],
+            y: &self.y[from..],
+            z: &self.z[from..],
+        }
+    }
+
     /// The gradients from pair `from` on, in order.
     #[inline(always)]
     pub(super) fn gradients_from(&self, from: usize) -> impl Iterator<Item = Vec3A> + '_ {
