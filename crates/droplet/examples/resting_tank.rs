@@ -3,7 +3,8 @@
 //! max speed and the density error every 0.25 s (`EVERY=K`: every K steps).
 //! `cargo run --release -p droplet --example resting_tank -- SOLVER MU [DT] [DURATION]`
 //! (MU in Pa s; `VISCOSITY_KERNEL=muller2003` or another model instead of the solver's default;
-//! `SOLVER_KEYS='density_tolerance = 1e-4'` adds keys to `[solver]`);
+//! `SOLVER_KEYS='density_tolerance = 1e-4'` adds keys to `[solver]`, `BOUNDARY_KEYS='viscosity = 2.0'`
+//! to `[boundary]`);
 //! `peers/resting_tank.sh` runs it next to SPlisHSPlasH. `WHERE=1` adds where
 //! the particles compressed by more than 5 % are (distance to the nearest wall, 1 cm
 //! bins) and how many particle pairs are closer than 0.2, 0.4, 0.6, 0.8 spacings (pairing).
@@ -32,6 +33,8 @@ fn main() {
     };
     // More `[solver]` keys, e.g. `SOLVER_KEYS='density_tolerance = 1e-4'`.
     let solver_keys = std::env::var("SOLVER_KEYS").unwrap_or_default();
+    // More `[boundary]` keys, e.g. `BOUNDARY_KEYS='viscosity = 2.0'` (the wall friction).
+    let boundary_keys = std::env::var("BOUNDARY_KEYS").unwrap_or_default();
     let text = format!(
         r#"version = 1
 name = "resting tank"
@@ -51,6 +54,7 @@ sound_speed = 18.7
 {solver_keys}
 [boundary]
 walls = "particles"
+{boundary_keys}
 [container]
 size = 0.5
 [gravity]
