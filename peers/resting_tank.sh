@@ -8,7 +8,8 @@
 # For each kinematic viscosity NU (SPlisHSPlasH "Standard viscosity", fluid and walls)
 # Droplet runs with the dynamic viscosity MU = 1000 NU (its walls default to the same).
 #
-# Prints a markdown table of the state at the end; appends every JSON line (samples
+# Prints a markdown table of the state at the end, and one of the r.m.s. speed split into the
+# flow's and the particles' own (SCALES=1 of the example, scales() of the peer driver); appends every JSON line (samples
 # every 0.25 s, SPlisHSPlasH's summary) to peers/results-resting_tank.jsonl (ignored), tagged with "run".
 #
 # Needs: cargo build --release -p droplet --example resting_tank, and peers/.venv with
@@ -52,6 +53,8 @@ for line in sys.stdin:
     print(json.dumps({"code": "droplet", "nu": nu, "mu": mu, "t": get("t"),
                       "rms": get("rms"), "max": get("max"),
                       "mean_rho_err_pct": get("mean_rho_err"),
+                      "rms_flow": get("flow") if "flow" in w else None,
+                      "rms_own": get("own") if "own" in w else None,
                       "max_rho_err_pct": get("max_err"), "com_y": get("com_y"),
                       "build_sha256": build, "filled": filled}))
 ' "$1" "$2" "$3" "$FILLED"
@@ -64,7 +67,7 @@ for nu in "${NUS[@]}"; do
     peers/.venv/bin/python peers/splishsplash/resting_tank.py \
     --nu "$nu" --duration $DURATION --dt $DT "${FILLED_FLAG[@]}" 2>/dev/null | grep '^{' >>"$TMP/rows"
   echo "nu = $nu m^2/s (mu = $mu Pa s): Droplet ..." >&2
-  FILLED=$FILLED "$TMP/resting_tank" dfsph "$mu" $DT $DURATION | droplet_json "$nu" "$mu" "$BUILD" >>"$TMP/rows"
+  SCALES=1 FILLED=$FILLED "$TMP/resting_tank" dfsph "$mu" $DT $DURATION | droplet_json "$nu" "$mu" "$BUILD" >>"$TMP/rows"
 done
 
 python3 - "$TMP/rows" "$OUT" "$RUN" "$DURATION" <<'EOF'
@@ -85,4 +88,12 @@ print("|---|---|---|---|")
 for nu in sorted({nu for _, nu in end}):
     print(f"| {nu:g} | {1000 * nu:g} | {cell(end.get(('splishsplash', nu)))} "
           f"| {cell(end.get(('droplet', nu)))} |")
+split = lambda r: ("%.4f / %.4f" % (r["rms_flow"], r["rms_own"])
+                   if r and r.get("rms_flow") is not None else "n/a")
+print("\nThe r.m.s. speed split into the flow's (the mean velocity of 8 cm cells) and the "
+      "particles' own (about it), m/s:\n")
+print("| nu (m^2/s) | SPlisHSPlasH flow / own | Droplet flow / own |")
+print("|---|---|---|")
+for nu in sorted({nu for _, nu in end}):
+    print(f"| {nu:g} | {split(end.get(('splishsplash', nu)))} | {split(end.get(('droplet', nu)))} |")
 EOF

@@ -50,11 +50,35 @@ def make_scene(nu, dt, fluid=FLUID):
     return scene, counts, first
 
 
+def scales(fluid, n):
+    """The r.m.s. speed split as Droplet's example splits it (`SCALES=1`): the flow's (the
+    mean velocity of 8 cm cells from the box's corner at -0.25 m) and the particles' own
+    (about that mean)."""
+    def cell(p):
+        return tuple(min(6, max(0, math.floor((float(c) + 0.25) / 0.08))) for c in p)
+    keys = [cell(fluid.getPosition(i)) for i in range(n)]
+    vs = [[float(c) for c in fluid.getVelocity(i)] for i in range(n)]
+    sums = {}
+    for k, v in zip(keys, vs):
+        s, m = sums.get(k, ([0.0, 0.0, 0.0], 0))
+        sums[k] = ([a + b for a, b in zip(s, v)], m + 1)
+    flow = own = 0.0
+    for k, v in zip(keys, vs):
+        s, m = sums[k]
+        mean = [a / m for a in s]
+        flow += sum(a * a for a in mean)
+        own += sum((a - b) ** 2 for a, b in zip(v, mean))
+    return math.sqrt(flow / n), math.sqrt(own / n)
+
+
 def measure(fluid, n):
     v2 = [sum(float(c) ** 2 for c in fluid.getVelocity(i)) for i in range(n)]
     err = [float(fluid.getDensity(i)) / RHO_0 - 1.0 for i in range(n)]
+    flow, own = scales(fluid, n)
     return {
         "rms": math.sqrt(sum(v2) / n),
+        "rms_flow": flow,
+        "rms_own": own,
         "max": math.sqrt(max(v2)),
         "mean_rho_err_pct": 100.0 * sum(err) / n,
         "max_rho_err_pct": 100.0 * max(err),
