@@ -76,7 +76,8 @@ pub struct DfsphScratch {
     /// Pressure acceleration of the current iterate.
     pub accel: Vec<Vec3A>,
     /// What the solve removes: the predicted compression $\rho^*_i - \rho_0$ (density
-    /// solve) or $\Delta t \max(D\rho_i/Dt, 0)$ (divergence solve), kg/m^3.
+    /// solve) or $\Delta t\,D\rho_i/Dt$ (divergence solve; the rate alone from
+    /// [`compute_alpha_and_rate`] until [`divergence_solve`] scales it), kg/m^3.
     pub excess: Vec<Real>,
     /// Predicted velocities.
     pub v_star: Vec<Vec3A>,
@@ -495,34 +496,14 @@ fn set_excess(
 
 /// Divergence solve (BK17 algorithm 2): makes $D\rho/Dt \le 0$ up to the tolerance (the
 /// average compression rate times `dt`, relative to $\rho_0$) by correcting `v` in place.
-/// The source is the signed rate $\Delta t\,D\rho_i/Dt$: an expanding particle does not
-/// resist being pushed towards rest (clamping its rate to zero made it push back, and the
-/// resting layer of issue #13 kept more motion). A particle with fewer than
-/// [`MIN_DIVERGENCE_NEIGHBOURS`] neighbours (its divergence is not resolved) takes part in
-/// the solve but neither its error counts nor does it start warm.
+/// Its source is `scratch.excess` as [`compute_alpha_and_rate`] leaves it with the same
+/// `v`: the density rates, which it scales by `dt`. The source is the signed rate
+/// $\Delta t\,D\rho_i/Dt$: an expanding particle does not resist being pushed towards rest
+/// (clamping its rate to zero made it push back, and the resting layer of issue #13 kept
+/// more motion). A particle with fewer than [`MIN_DIVERGENCE_NEIGHBOURS`] neighbours (its
+/// divergence is not resolved) takes part in the solve but neither its error counts nor
+/// does it start warm.
 pub fn divergence_solve(
-    input: &DfsphInput,
-    params: &IterativeParams,
-    dt: Real,
-    v: &mut [Vec3A],
-    scratch: &mut DfsphScratch,
-    coupling: &mut dyn Coupling,
-) -> SolveReport {
-    let DfsphScratch {
-        gradients,
-        solid_sum,
-        solid_rate,
-        excess,
-        ..
-    } = scratch;
-    let terms = (&*gradients, (&solid_sum[..], &solid_rate[..]));
-    set_excess(input, terms, v, excess, |_, rate| rate);
-    divergence_solve_from_rate(input, params, dt, v, scratch, coupling)
-}
-
-/// [`divergence_solve`] with the density rates of `v` already in `scratch.excess`
-/// ([`compute_alpha_and_rate`]).
-pub fn divergence_solve_from_rate(
     input: &DfsphInput,
     params: &IterativeParams,
     dt: Real,
@@ -880,8 +861,8 @@ mod tests {
         let input = input(&sim);
         let n = input.x.len();
         let mut scratch = DfsphScratch::default();
-        compute_alpha(&input, &mut scratch);
         let mut v: Vec<Vec3A> = input.x.iter().map(|&x| -0.5 * x).collect();
+        compute_alpha_and_rate(&input, Some(&v), &mut scratch);
         let before: Vec3A = v.iter().copied().sum();
         let params = IterativeParams::default();
         let dt = sim.params.time_step;

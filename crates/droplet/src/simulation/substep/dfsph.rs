@@ -107,7 +107,7 @@ fn solve_divergence(
     dfsph::compute_alpha_and_rate(&input, Some(&v), scratch);
     let dt = sim.params.time_step;
     let params = &sim.params.iterative;
-    let report = dfsph::divergence_solve_from_rate(&input, params, dt, &mut v, scratch, coupling);
+    let report = dfsph::divergence_solve(&input, params, dt, &mut v, scratch, coupling);
     sim.particles.v = v;
     report
 }
