@@ -234,7 +234,7 @@ pub fn known_deviation(
              full resolution with mu = 0.05 Pa s it damps alike, with mu = 0 it swings to \
              3.1e-3 m^2 and rings slowly (crossings 1.67, 2.91, 4.64 s). The case's swing \
              stretches the poles by 35 %, far outside Rayleigh's linear law: at eps = 0.1 1/s \
-             (7 %) the quick drop rings 22 % fast and the full one 38 % fast, and it sets \
+             (7 %) the quick drop rings 22 % fast and the full one 39 % fast, and it sets \
              (oscillates about a lasting prolate offset). Akinci's cohesion between interior \
              pairs presses the ball at 300-350 Pa and locks its packing into a soft, \
              elastic-plastic solid; with the cohesion kept to the surface layer (an experiment \
@@ -771,13 +771,12 @@ pub fn oscillating_drop(
         });
         Ok((sim, simulated, result))
     };
-    // eps = 0.5 1/s (0.1 m/s at the poles) swings the drop out to about 35 % of R along z at
-    // Rayleigh's frequency, far outside the linear law; eps = 0.1 (7 %) is inside it.
-    let (sim, simulated, result) = match ring(0.5) {
+    // The large swing is far outside Rayleigh's linear law, the small one inside it.
+    let (sim, simulated, result) = match ring(LARGE_DROP_STRAIN_RATE) {
         Ok(run) => run,
         Err(e) => return refused("oscillating_drop", solver, e),
     };
-    let (small_sim, small, small_result) = match ring(SMALL_DROP_STRAIN_RATE) {
+    let (_, small, small_result) = match ring(SMALL_DROP_STRAIN_RATE) {
         Ok(run) => run,
         Err(e) => return refused("oscillating_drop", solver, e),
     };
@@ -787,7 +786,6 @@ pub fn oscillating_drop(
     } else if let Err(e) = small_result {
         out.failure = Some(format!("small swing: {e}"));
     }
-    drop(small_sim);
     let small_extrema = oscillation_extrema(&small, EXTREMA_HYSTERESIS);
     // The deformation starts at zero growing (z elongates), so successive zero crossings
     // are half a period apart; the period is twice the mean spacing of the crossings.
@@ -837,7 +835,7 @@ pub fn oscillating_drop(
             .collect()
     };
     let references = [
-        linear(0.5, &simulated),
+        linear(LARGE_DROP_STRAIN_RATE as f64, &simulated),
         linear(SMALL_DROP_STRAIN_RATE as f64, &small),
     ];
     for ((name, simulated), reference) in [
@@ -857,6 +855,10 @@ pub fn oscillating_drop(
     }
     out
 }
+
+/// Strain rate (1/s) of the oscillating drop's first, large swing: 0.1 m/s at the poles,
+/// which at Rayleigh's frequency takes them about 35 % out.
+pub const LARGE_DROP_STRAIN_RATE: f32 = 0.5;
 
 /// Strain rate (1/s) of the oscillating drop's second, small swing: a linear amplitude
 /// of 4.2e-4 m^2, the poles 7 % out (the first swing's 0.5 1/s takes them 35 % out).

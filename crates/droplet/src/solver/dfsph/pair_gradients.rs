@@ -123,26 +123,6 @@ pub(super) fn dot_sum(pairs: &Pairs, v: &[Vec3A]) -> Real {
 }
 
 impl Components {
-    pub(super) fn clear(&mut self) {
-        self.x.clear();
-        self.y.clear();
-        self.z.clear();
-    }
-
-    fn capacity(&self) -> usize {
-        self.x.capacity() + self.y.capacity() + self.z.capacity()
-    }
-}
-
-/// Where [`push_gradients`] writes.
-pub(super) trait GradientSink {
-    /// Four pairs' gradients, one lane each.
-    fn push_lanes(&mut self, x: wide::f32x4, y: wide::f32x4, z: wide::f32x4);
-    /// One pair's gradient.
-    fn push_one(&mut self, g: Vec3A);
-}
-
-impl Components {
     /// Pairs stored so far.
     #[inline(always)]
     pub(super) fn len(&self) -> usize {
@@ -165,6 +145,24 @@ impl Components {
     pub(super) fn gradients_from(&self, from: usize) -> impl Iterator<Item = Vec3A> + '_ {
         (from..self.x.len()).map(|k| Vec3A::new(self.x[k], self.y[k], self.z[k]))
     }
+
+    pub(super) fn clear(&mut self) {
+        self.x.clear();
+        self.y.clear();
+        self.z.clear();
+    }
+
+    fn capacity(&self) -> usize {
+        self.x.capacity() + self.y.capacity() + self.z.capacity()
+    }
+}
+
+/// Where [`push_gradients`] writes.
+pub(super) trait GradientSink {
+    /// Four pairs' gradients, one lane each.
+    fn push_lanes(&mut self, x: wide::f32x4, y: wide::f32x4, z: wide::f32x4);
+    /// One pair's gradient.
+    fn push_one(&mut self, g: Vec3A);
 }
 
 impl GradientSink for Components {
