@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The oscillating drop of `droplet validate oscillating_drop` (R = 0.1 m, sigma = 1 N/m,
-# Akinci et al. 2013, mu = 0.2 Pa s / nu = 2e-4 m^2/s, zero gravity, mode-2 flow
-# v = 0.5 (-x, -y, 2z) 1/s) in Droplet and SPlisHSPlasH 2.19, side by side, on the same
+# Akinci et al. 2013, mu = 0.2 Pa s / nu = 2e-4 m^2/s unless NU is given, zero gravity, mode-2
+# flow v = EPS (-x, -y, 2z), EPS = 0.5 1/s unless given) in Droplet and SPlisHSPlasH 2.19, side by side, on the same
 # particles and the same Akinci coefficient gamma (Droplet's for sigma = 1 N/m).
 #
 # Droplet: crates/droplet/examples/zorilla_drop.rs in `ring` mode (adaptive step, at most

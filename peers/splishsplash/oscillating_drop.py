@@ -3,7 +3,7 @@
 
 Scene, as crates/droplet/examples/zorilla_drop.rs (`ring` mode): a free ball of water,
 R = 0.1 m, zero gravity, no walls (the box of Droplet's scene is never reached), starting
-with the mode-2 potential flow v = 0.5 (-x, -y, 2z) 1/s; Akinci et al. 2013 surface
+with the mode-2 potential flow v = eps (-x, -y, 2z), eps = --eps (0.5 1/s unless given); Akinci et al. 2013 surface
 tension (cohesion + curvature) with the coefficient --gamma (Droplet prints its gamma for
 sigma = 1 N/m at this h: `akinci2013 gamma ...` on the first line of its `ring` output),
 "Standard" viscosity --nu, DFSPH (0.1 % both solves) or WCSPH, the time step fixed
