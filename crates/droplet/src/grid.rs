@@ -275,6 +275,54 @@ impl Grid {
         }
     }
 
+    /// Calls `f(range)` for slot ranges that hold every particle within `radius` of `x`
+    /// (and some a little farther: the caller tests the distance), in ascending slot
+    /// order: the rows of cells that the ball reaches, each cut to the half cells along x
+    /// that the ball's slice through the row spans. A ball of radius `2.25 h` scans about
+    /// a seventh of the particles that [`Grid::for_each_range_within`]'s cube of cells
+    /// holds. Valid after the arrays were reordered with the permutation.
+    pub fn for_each_range_in_ball(&self, x: Vec3A, radius: Real, mut f: impl FnMut(Range<usize>)) {
+        let q = self.cell_units(x);
+        // In cell units, with a margin for the rounding of the particles' cell units.
+        let r = radius * self.inv_cell_size * (1.0 + 1e-4) + 1e-4;
+        let [nx, ny, nz] = self.dims;
+        // Cell index of a coordinate, clamped as for the particles (`as` saturates).
+        let cell = |v: Real, n: u32| (v as u32).min(n - 1);
+        // Distance from `v` to row `k` of `n` along one axis; the edge rows reach to
+        // infinity, as the particles clamped into them do.
+        let gap = |v: Real, k: u32, n: u32| {
+            if k > 0 && v < k as Real {
+                k as Real - v
+            } else if k + 1 < n && v > (k + 1) as Real {
+                v - (k + 1) as Real
+            } else {
+                0.0
+            }
+        };
+        // Bin along x (`2 cell + half`), monotonic in `v` like the particles' bins.
+        let bin_x = |v: Real| {
+            let c = cell(v, nx);
+            2 * c + u32::from(v - c as Real >= 0.5)
+        };
+        for z in cell(q.z - r, nz)..=cell(q.z + r, nz) {
+            let dz = gap(q.z, z, nz);
+            for y in cell(q.y - r, ny)..=cell(q.y + r, ny) {
+                let dy = gap(q.y, y, ny);
+                let rest = r * r - dy * dy - dz * dz;
+                if rest <= 0.0 {
+                    continue;
+                }
+                let w = rest.sqrt();
+                let row = 2 * nx * (y + ny * z);
+                let range = self.bin_start[(row + bin_x(q.x - w)) as usize] as usize
+                    ..self.bin_start[(row + bin_x(q.x + w) + 1) as usize] as usize;
+                if !range.is_empty() {
+                    f(range);
+                }
+            }
+        }
+    }
+
     fn coords_of_cell(&self, cell: u32) -> [u32; 3] {
         let [nx, ny, _] = self.dims;
         [cell % nx, (cell / nx) % ny, cell / (nx * ny)]
@@ -433,6 +481,41 @@ mod tests {
         let cells: usize = grid.dims().iter().map(|&d| d as usize).product();
         assert!(cells <= Grid::max_cells(pts.len()));
         assert_eq!(via_grid(&pts, 0.1), brute_force(&pts, 0.1));
+    }
+
+    #[test]
+    fn a_ball_query_finds_every_particle_within_its_radius_in_slot_order() {
+        let pts = random_points(3000, 7, 1.0);
+        let mut grid = Grid::default();
+        grid.build(&pts, 0.08);
+        let perm = grid.permutation().to_vec();
+        let mut sorted = pts.clone();
+        gather(&mut sorted, &mut Vec::new(), &perm);
+        // Centres inside, on the edge of and outside the grid; radii below, at and above
+        // a cell.
+        let centres = random_points(40, 8, 1.6)
+            .into_iter()
+            .map(|c| c - Vec3A::splat(0.3))
+            .chain(sorted.iter().step_by(97).copied());
+        for (k, c) in centres.enumerate() {
+            let radius = [0.05, 0.08, 0.18, 0.3][k % 4];
+            let mut found = Vec::new();
+            grid.for_each_range_in_ball(c, radius, |r| found.extend(r));
+            assert!(found.windows(2).all(|w| w[0] < w[1]), "slot order at {c}");
+            let within: Vec<usize> = (0..sorted.len())
+                .filter(|&j| (sorted[j] - c).length_squared() < radius * radius)
+                .collect();
+            let missed: Vec<&usize> = within.iter().filter(|j| !found.contains(j)).collect();
+            assert!(
+                missed.is_empty(),
+                "ball at {c}, r {radius}: missed {missed:?}"
+            );
+            // The cut rows scan less than the cube of cells around the ball.
+            let cells = (radius / grid.cell_size()).ceil() as u32;
+            let mut cube = 0;
+            grid.for_each_range_within(c, cells, |r| cube += r.len());
+            assert!(found.len() <= cube);
+        }
     }
 
     #[test]

@@ -403,8 +403,6 @@ fn surface_centred(
     let level = params.color_level;
     let table = halton_table();
     let max_shift = MAX_SHIFT * h;
-    let reach = radius + h + max_shift;
-    let volumes = input.volumes;
     // Colour gradient of every particle from its list (points into the fluid).
     let mut color_gradient = Vec::new();
     super::color_field::color_gradients(input, 1.0, &mut color_gradient);
@@ -422,26 +420,11 @@ fn surface_centred(
                 }
                 let x_i = x[i];
                 let outward = -g.normalize();
-                raw.clear();
-                let reach2 = reach * reach;
-                match input.grid {
-                    Some(grid) => {
-                        let cells = (reach / grid.cell_size()).ceil() as u32;
-                        grid.for_each_range_within(x_i, cells, |range| {
-                            let start = range.start;
-                            for (k, &x_j) in x[range].iter().enumerate() {
-                                let o = x_j - x_i;
-                                if o.length_squared() < reach2 {
-                                    raw.push((o, norm * volumes[start + k]));
-                                }
-                            }
-                        });
-                    }
-                    None => raw.extend(lists.of(i).iter().map(|&j| {
-                        let j = j as usize;
-                        (x[j] - x_i, norm * volumes[j])
-                    })),
-                }
+                // Newton's field reaches `h` beyond a point at most `MAX_SHIFT h` from
+                // the particle; the samples `R + h` beyond the shifted centre. Both sets
+                // come from ball queries in slot order (the neighbour list without a grid).
+                let near_reach = h + max_shift;
+                gather(input, i, x_i, near_reach, norm, raw);
                 // c and dc/dt at x_i + t n.
                 let field = |t: Real| {
                     let p = t * outward;
@@ -478,7 +461,9 @@ fn surface_centred(
                 lanes.begin(radius, h, level);
                 // Only the neighbours within R + h of the sphere's centre reach a sample.
                 let shift = t * outward;
-                let sample_reach2 = (radius + h) * (radius + h);
+                let sample_reach = radius + h;
+                gather(input, i, x_i + shift, sample_reach, norm, raw);
+                let sample_reach2 = sample_reach * sample_reach;
                 for &(o, w) in raw.iter() {
                     let o = o - shift;
                     if o.length_squared() < sample_reach2 {
@@ -549,6 +534,40 @@ fn surface_centred(
         normal,
         curvature,
         color_gradient,
+    }
+}
+
+/// Fills `raw` with the offsets `x_j - x_i` and weights `norm V_j` of (a superset of) the
+/// particles within `radius` of `centre`, in slot order, from the grid's ball query; the
+/// whole neighbour list of `i` where there is no grid.
+fn gather(
+    input: &SurfaceInput,
+    i: usize,
+    centre: Vec3A,
+    radius: Real,
+    norm: Real,
+    raw: &mut Vec<(Vec3A, Real)>,
+) {
+    let (x, volumes) = (input.positions, input.volumes);
+    let x_i = x[i];
+    raw.clear();
+    match input.grid {
+        Some(grid) => {
+            // A hair more than `radius`: the callers test the exact distances.
+            let reach2 = (radius * (1.0 + 1e-4)).powi(2);
+            grid.for_each_range_in_ball(centre, radius, |range| {
+                let start = range.start;
+                for (k, &x_j) in x[range].iter().enumerate() {
+                    if (x_j - centre).length_squared() < reach2 {
+                        raw.push((x_j - x_i, norm * volumes[start + k]));
+                    }
+                }
+            });
+        }
+        None => raw.extend(input.neighbours.of(i).iter().map(|&j| {
+            let j = j as usize;
+            (x[j] - x_i, norm * volumes[j])
+        })),
     }
 }
 
