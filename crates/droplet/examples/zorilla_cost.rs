@@ -1,7 +1,7 @@
 //! Step time of a scene with surface-tension methods, interleaved rounds (the host is
 //! noisy): per method the best and the median of the whole steps, and for zorilla2020
-//! the split of its stage ([`zorilla2020::compute_timed`]: classification, Monte Carlo,
-//! normals and curvature).
+//! the split of its stage ([`zorilla2020::compute_kept`]: classification, Monte Carlo,
+//! normals and curvature), averaged over a cycle of its kept estimates' refresh.
 //!
 //! `cargo run --release -p droplet --example zorilla_cost -- SCENE [ROUNDS] [STEPS] [METHOD...]`
 //!
@@ -62,16 +62,30 @@ fn main() {
                     sim.velocities().to_vec(),
                 )
                 .expect("builds");
-                let input = SurfaceInput {
-                    step: sim.step_count(),
-                    boundary: None,
-                    ..fresh.surface_input()
-                };
-                let (d, t) = zorilla2020::compute_timed(&input, &params.zorilla2020);
-                let surface = d.uncovered.iter().filter(|&&u| u > 0.0).count();
-                let candidates = d.candidate.iter().filter(|&&c| c != 0).count();
+                // The stage as the simulation runs it, over two refresh cycles of the
+                // kept estimates on this state: the mean of the second cycle.
+                let refresh = params.zorilla2020.refresh_steps as u64;
+                let mut history = zorilla2020::History::default();
+                let mut t = [0.0f64; 4];
+                let (mut candidates, mut surface) = (0, 0);
+                for k in 0..2 * refresh {
+                    let input = SurfaceInput {
+                        step: sim.step_count() + k,
+                        boundary: None,
+                        ..fresh.surface_input()
+                    };
+                    let (d, tk) =
+                        zorilla2020::compute_kept(&input, &params.zorilla2020, &mut history);
+                    if k >= refresh {
+                        for (a, b) in t.iter_mut().zip(tk) {
+                            *a += b / refresh as f64;
+                        }
+                    }
+                    surface = d.uncovered.iter().filter(|&&u| u > 0.0).count();
+                    candidates = d.candidate.iter().filter(|&&c| c != 0).count();
+                }
                 eprintln!(
-                    "  {name} stage: classification {:.3} ms, Monte Carlo {:.3} ms ({candidates} candidates, {surface} surface), normals/curvature/smoothing {:.3} ms, total {:.3} ms",
+                    "  {name} stage (refresh_steps {refresh}): classification {:.3} ms, Monte Carlo {:.3} ms ({candidates} candidates, {surface} surface), normals/curvature/smoothing {:.3} ms, total {:.3} ms",
                     1e3 * t[0],
                     1e3 * t[1],
                     1e3 * t[2],

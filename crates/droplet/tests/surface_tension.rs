@@ -222,3 +222,99 @@ fn the_default_parameters_use_the_shipped_classifier() {
     let loaded = LinearClassifier::from_json_file(std::path::Path::new(path)).unwrap();
     assert_eq!(loaded, p.classifier);
 }
+
+/// The stage keeps each particle's Monte Carlo estimate for up to `refresh_steps` steps
+/// (`zorilla2020::compute_kept`): on a state that does not move, a particle is sampled
+/// afresh on the steps due for its id and keeps its last estimate in between; moved by
+/// more than `REFRESH_DISTANCE h`, every particle is sampled at once; with
+/// `refresh_steps = 1` the stage is the stateless computation.
+#[test]
+fn kept_estimates_are_reused_within_a_cycle_and_refreshed_when_due_or_moved() {
+    let sim = zorilla(&blob_scene(0.01, 0.05, "sphere"));
+    let built = |shift: Vec3A| {
+        let x: Vec<Vec3A> = sim.positions().iter().map(|&p| p + shift).collect();
+        Simulation::new(
+            sim.params,
+            sim.container,
+            sim.gravity_mode(),
+            x,
+            sim.velocities().to_vec(),
+        )
+        .expect("builds")
+    };
+    let at_rest = built(Vec3A::ZERO);
+    fn input(s: &Simulation, step: u64) -> SurfaceInput<'_> {
+        SurfaceInput {
+            step,
+            ..s.surface_input()
+        }
+    }
+    let fresh = |s: &Simulation, step: u64, p: &Zorilla2020Params| {
+        zorilla2020::compute(&input(s, step), p).uncovered
+    };
+    let mut p = sim.params.zorilla2020;
+    p.refresh_steps = 4;
+    let mut history = zorilla2020::History::default();
+    let mut last: Vec<f32> = Vec::new();
+    let ids = at_rest.ids().to_vec();
+    let (mut reused, mut sampled) = (0, 0);
+    for step in 10..18u64 {
+        let kept = zorilla2020::compute_kept(&input(&at_rest, step), &p, &mut history).0;
+        let now = fresh(&at_rest, step, &p);
+        for (i, &u) in kept.uncovered.iter().enumerate() {
+            let due = (u64::from(ids[i]) + step) % 4 == 0;
+            if step == 10 || due {
+                assert_eq!(u.to_bits(), now[i].to_bits(), "slot {i} at step {step}");
+                sampled += usize::from(u > 0.0);
+            } else {
+                assert_eq!(u.to_bits(), last[i].to_bits(), "slot {i} at step {step}");
+                reused += usize::from(u > 0.0);
+            }
+        }
+        last = kept.uncovered;
+    }
+    // The fresh samples differ from step to step, so reuse is seen.
+    assert!(
+        reused > 0 && sampled > 0,
+        "reused {reused}, sampled {sampled}"
+    );
+    assert_ne!(
+        fresh(&at_rest, 17, &p),
+        last,
+        "the steps' samples do not differ"
+    );
+    // Every particle moved by 0.2 h: all sampled afresh on the next step.
+    let moved = built(Vec3A::splat(0.2 * sim.params.support_radius / 3f32.sqrt()));
+    let kept = zorilla2020::compute_kept(&input(&moved, 18), &p, &mut history).0;
+    assert_eq!(kept.uncovered, fresh(&moved, 18, &p));
+    // refresh_steps = 1: every step is the stateless computation.
+    p.refresh_steps = 1;
+    let mut history = zorilla2020::History::default();
+    for step in 20..23 {
+        let kept = zorilla2020::compute_kept(&input(&at_rest, step), &p, &mut history).0;
+        assert_eq!(kept.uncovered, fresh(&at_rest, step, &p));
+    }
+}
+
+/// A clone of a simulation carries zorilla2020's kept estimates: it steps to the same
+/// bits as the original (a clone that started without them would sample every particle
+/// on its first step and part ways).
+#[test]
+fn a_clone_carries_the_kept_estimates_and_steps_to_the_same_bits() {
+    let mut sim = zorilla(&blob_scene(0.01, 0.05, "box"));
+    for _ in 0..5 {
+        sim.step().unwrap();
+    }
+    let mut copy = sim.clone();
+    for _ in 0..10 {
+        sim.step().unwrap();
+        copy.step().unwrap();
+    }
+    let bits = |s: &Simulation| -> Vec<u32> {
+        s.positions()
+            .iter()
+            .flat_map(|p| p.to_array().map(f32::to_bits))
+            .collect()
+    };
+    assert!(bits(&sim) == bits(&copy), "the clone parted ways");
+}

@@ -664,6 +664,7 @@ impl Simulation {
             particle_mass: self.params.particle_mass,
             surface_tension: self.params.surface_tension,
             step: self.step,
+            ids: &p.ids[..p.x.len()],
             boundary: self.boundary.as_deref(),
             grid: Some(&self.grid),
         }

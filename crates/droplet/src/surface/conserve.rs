@@ -18,10 +18,14 @@ use glam::Vec3A;
 use rayon::prelude::*;
 
 /// The seed's colour field as a stage, each body's net force removed.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct ConservingColorField;
 
 impl super::SurfaceStage for ConservingColorField {
+    fn boxed_clone(&self) -> Box<dyn super::SurfaceStage> {
+        Box::new(self.clone())
+    }
+
     fn compute(
         &mut self,
         input: &SurfaceInput,

@@ -9,10 +9,14 @@ use crate::kernel::Poly6;
 use glam::Vec3A;
 
 /// The test-only pairwise spring.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct ExamplePairwise;
 
 impl SurfaceStage for ExamplePairwise {
+    fn boxed_clone(&self) -> Box<dyn SurfaceStage> {
+        Box::new(self.clone())
+    }
+
     fn compute(
         &mut self,
         input: &SurfaceInput,

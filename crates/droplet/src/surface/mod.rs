@@ -75,9 +75,13 @@ impl SurfaceTensionMethod {
             }
             Self::Zorilla2020 => SurfaceModel::Stage(Box::new(zorilla2020::Zorilla2020Stage {
                 conserving: false,
+                ..Default::default()
             })),
             Self::Zorilla2020Conserving => {
-                SurfaceModel::Stage(Box::new(zorilla2020::Zorilla2020Stage { conserving: true }))
+                SurfaceModel::Stage(Box::new(zorilla2020::Zorilla2020Stage {
+                    conserving: true,
+                    ..Default::default()
+                }))
             }
             Self::Akinci2013 => SurfaceModel::FusedPairwise(akinci2013::Akinci2013Pass::default()),
             #[cfg(test)]
@@ -86,8 +90,7 @@ impl SurfaceTensionMethod {
     }
 }
 
-/// How the engine runs a surface-tension method ([`SurfaceTensionMethod::model`]). A clone
-/// is the method chosen afresh (stages hold only scratch memory between steps).
+/// How the engine runs a surface-tension method ([`SurfaceTensionMethod::model`]).
 #[derive(Debug)]
 pub enum SurfaceModel {
     /// The seed's colour field, summed inside the force pass
@@ -121,15 +124,26 @@ impl ChosenSurfaceMethod {
 }
 
 impl Clone for ChosenSurfaceMethod {
+    /// A stage is cloned with what it keeps between steps (zorilla2020's estimates), so
+    /// that a clone steps to the same bits; the fused methods are chosen afresh.
     fn clone(&self) -> Self {
-        Self::new(self.method)
+        match &self.model {
+            SurfaceModel::Stage(stage) => Self {
+                method: self.method,
+                model: SurfaceModel::Stage(stage.boxed_clone()),
+            },
+            _ => Self::new(self.method),
+        }
     }
 }
 
 /// A surface-tension method that runs as its own stage: fills a surface force density
 /// (N/m^3) and a flag (1 where the force acts) for every slot. Implementations keep their
-/// scratch memory between steps.
+/// scratch memory between steps, and may keep results keyed by particle id.
 pub trait SurfaceStage: Send + Sync + std::fmt::Debug {
+    /// A copy with everything the stage keeps between steps.
+    fn boxed_clone(&self) -> Box<dyn SurfaceStage>;
+
     /// Computes `force` and `flag` (both of the input's length) for the current state.
     fn compute(
         &mut self,
@@ -177,6 +191,8 @@ pub struct SurfaceInput<'a> {
     pub surface_tension: Real,
     /// Step number (seeds the deterministic sampling).
     pub step: u64,
+    /// Stable particle ids (what a stage keeps from step to step is keyed by them).
+    pub ids: &'a [u32],
     /// Boundary particles (for adhesion), their lists per fluid particle in `neighbours`.
     pub boundary: Option<&'a crate::boundary::BoundaryParticles>,
     /// The grid of the neighbour search, its ranges in the same slot order, for methods

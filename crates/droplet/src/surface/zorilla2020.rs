@@ -98,6 +98,14 @@ pub struct Zorilla2020Params {
     pub exposure_cap: Real,
     /// Seed of the sampling. Default 0.
     pub seed: u32,
+    /// Steps between fresh Monte Carlo estimates of a surface particle
+    /// ([`Coverage::ColorField`]): each step a `1 / refresh_steps` share of the
+    /// candidates (staggered by id) is sampled again, and the others keep their estimate
+    /// (its uncovered fraction and direction) as long as it is younger than
+    /// `refresh_steps` steps and the particle has moved less than
+    /// [`REFRESH_DISTANCE`]` h` since; a particle that has none is sampled at once. 1
+    /// samples every candidate every step. Default 8.
+    pub refresh_steps: u32,
 }
 
 impl Default for Zorilla2020Params {
@@ -117,6 +125,7 @@ impl Default for Zorilla2020Params {
             color_level: 0.5,
             delta_gain: 1.35,
             seed: 0,
+            refresh_steps: 8,
         }
     }
 }
@@ -168,14 +177,25 @@ pub struct Diagnostics {
 }
 
 /// zorilla2020 as a surface stage; `conserving` removes each body's net force
-/// ([`super::conserve::remove_net_force_per_body`]).
-#[derive(Debug)]
+/// ([`super::conserve::remove_net_force_per_body`]). It keeps the Monte Carlo estimates
+/// from step to step ([`History`]).
+#[derive(Clone, Debug, Default)]
 pub struct Zorilla2020Stage {
     /// Remove each connected body's net surface force.
     pub conserving: bool,
+    /// The estimates kept between steps.
+    pub history: History,
 }
 
 impl super::SurfaceStage for Zorilla2020Stage {
+    fn boxed_clone(&self) -> Box<dyn super::SurfaceStage> {
+        Box::new(self.clone())
+    }
+
+    fn heap_bytes(&self) -> usize {
+        self.history.entries.capacity() * std::mem::size_of::<Estimate>()
+    }
+
     fn compute(
         &mut self,
         input: &SurfaceInput,
@@ -183,7 +203,8 @@ impl super::SurfaceStage for Zorilla2020Stage {
         force: &mut [Vec3A],
         flag: &mut [u8],
     ) {
-        compute_surface_forces(input, settings.zorilla2020, force, flag);
+        let d = compute_kept(input, settings.zorilla2020, &mut self.history).0;
+        forces_from(&d, input, settings.zorilla2020, force, flag);
         if self.conserving {
             super::conserve::remove_net_force_per_body(
                 input.neighbours,
@@ -203,7 +224,17 @@ pub fn compute_surface_forces(
     force: &mut [Vec3A],
     is_surface: &mut [u8],
 ) {
-    let d = compute(input, params);
+    forces_from(&compute(input, params), input, params, force, is_surface);
+}
+
+/// The force density and flags of [`compute_surface_forces`] from the stages' results.
+fn forces_from(
+    d: &Diagnostics,
+    input: &SurfaceInput,
+    params: &Zorilla2020Params,
+    force: &mut [Vec3A],
+    is_surface: &mut [u8],
+) {
     let csf = !d.color_gradient.is_empty();
     force
         .par_iter_mut()
@@ -267,7 +298,8 @@ fn shepard_mean(
     if w > 0.0 { s / w } else { 0.0 }
 }
 
-/// Runs stages 1-4 and returns their results (slot order).
+/// Runs stages 1-4 on the state alone (every candidate sampled afresh) and returns their
+/// results (slot order).
 pub fn compute(input: &SurfaceInput, params: &Zorilla2020Params) -> Diagnostics {
     compute_timed(input, params).0
 }
@@ -275,6 +307,78 @@ pub fn compute(input: &SurfaceInput, params: &Zorilla2020Params) -> Diagnostics 
 /// [`compute`], and the wall time of its stages (s): classification, Monte Carlo
 /// coverage, normals and curvature (with their smoothing), total.
 pub fn compute_timed(input: &SurfaceInput, params: &Zorilla2020Params) -> (Diagnostics, [f64; 4]) {
+    compute_with(input, params, None)
+}
+
+/// How far a particle may move from where its kept estimate was made (/ `h`) before it is
+/// sampled again ([`Zorilla2020Params::refresh_steps`]).
+pub const REFRESH_DISTANCE: Real = 0.1;
+
+/// One particle's Monte Carlo estimate: the step and position it was made at, whether the
+/// sample sphere found the surface, the uncovered fraction and mean uncovered direction.
+#[derive(Clone, Copy, Debug)]
+struct Estimate {
+    step: u64,
+    x: Vec3A,
+    surface: bool,
+    u: Real,
+    dir: Vec3A,
+}
+
+impl Estimate {
+    const NONE: Self = Self {
+        step: u64::MAX,
+        x: Vec3A::ZERO,
+        surface: false,
+        u: 0.0,
+        dir: Vec3A::ZERO,
+    };
+}
+
+/// zorilla2020's Monte Carlo estimates kept from step to step, by particle id (the ghost
+/// flag left out), with the parameters and support radius they were made with: a change
+/// of either starts afresh.
+#[derive(Clone, Debug, Default)]
+pub struct History {
+    made_with: Option<(Zorilla2020Params, Real)>,
+    entries: Vec<Estimate>,
+}
+
+impl History {
+    /// The kept estimate of particle `id` at `x` on `step`, if it may be used
+    /// ([`Zorilla2020Params::refresh_steps`]).
+    fn usable(&self, id: u32, x: Vec3A, step: u64, refresh: u32, h: Real) -> Option<Estimate> {
+        let refresh = u64::from(refresh);
+        let e = *self.entries.get(key(id))?;
+        let young = e.step <= step && step - e.step < refresh;
+        let due = (u64::from(key(id) as u32) + step) % refresh == 0;
+        let near = (x - e.x).length_squared() < (REFRESH_DISTANCE * h).powi(2);
+        (young && near && !due).then_some(e)
+    }
+}
+
+/// A particle's index in [`History::entries`].
+#[inline]
+fn key(id: u32) -> usize {
+    (id & !crate::simulation::GHOST_ID_FLAG) as usize
+}
+
+/// [`compute_timed`] as the stage runs it: the kept estimates of `history` reused where
+/// [`Zorilla2020Params::refresh_steps`] allows, and the fresh ones stored.
+pub fn compute_kept(
+    input: &SurfaceInput,
+    params: &Zorilla2020Params,
+    history: &mut History,
+) -> (Diagnostics, [f64; 4]) {
+    compute_with(input, params, Some(history))
+}
+
+/// [`compute_timed`], reusing and updating `history` where given.
+fn compute_with(
+    input: &SurfaceInput,
+    params: &Zorilla2020Params,
+    history: Option<&mut History>,
+) -> (Diagnostics, [f64; 4]) {
     let t_all = std::time::Instant::now();
     let mut times = [0.0f64; 4];
     let n = input.positions.len();
@@ -297,7 +401,9 @@ pub fn compute_timed(input: &SurfaceInput, params: &Zorilla2020Params) -> (Diagn
     times[0] = t_class.elapsed().as_secs_f64();
 
     if params.coverage == Coverage::ColorField {
-        let d = surface_centred(input, params, candidate, samples, radius, &mut times);
+        let d = surface_centred(
+            input, params, candidate, samples, radius, history, &mut times,
+        );
         let total = t_all.elapsed().as_secs_f64();
         times[2] = total - times[0] - times[1];
         times[3] = total;
@@ -393,9 +499,18 @@ fn surface_centred(
     candidate: Vec<u8>,
     samples: usize,
     radius: Real,
+    mut history: Option<&mut History>,
     times: &mut [f64; 4],
 ) -> Diagnostics {
     let (x, lists, h) = (input.positions, input.neighbours, input.support_radius);
+    if let Some(history) = history.as_deref_mut() {
+        let made_with = Some((*params, h));
+        if history.made_with != made_with {
+            history.made_with = made_with;
+            history.entries.clear();
+        }
+    }
+    let kept = history.as_deref();
     let n = x.len();
     let poly6 = Poly6::new(h);
     let h2 = h * h;
@@ -407,8 +522,8 @@ fn surface_centred(
     let mut color_gradient = Vec::new();
     super::color_field::color_gradients(input, 1.0, &mut color_gradient);
     let t_mc = std::time::Instant::now();
-    // (surface, u, kappa, mean uncovered direction) per slot.
-    let mc: Vec<(bool, Real, Real, Vec3A)> = (0..n)
+    // (surface, u, kappa, mean uncovered direction, sampled this step) per slot.
+    let mc: Vec<(bool, Real, Real, Vec3A, bool)> = (0..n)
         .into_par_iter()
         .with_min_len(MIN_LEN)
         .map_init(
@@ -416,9 +531,14 @@ fn surface_centred(
             |(lanes, raw), i| {
                 let g = color_gradient[i];
                 if candidate[i] == 0 || g.length_squared() == 0.0 {
-                    return (false, 0.0, 0.0, Vec3A::ZERO);
+                    return (false, 0.0, 0.0, Vec3A::ZERO, false);
                 }
                 let x_i = x[i];
+                if let Some(e) = kept
+                    .and_then(|k| k.usable(input.ids[i], x_i, input.step, params.refresh_steps, h))
+                {
+                    return (e.surface, e.u, 8.0 / radius * (e.u - 0.5), e.dir, false);
+                }
                 let outward = -g.normalize();
                 // Newton's field reaches `h` beyond a point at most `MAX_SHIFT h` from
                 // the particle; the samples `R + h` beyond the shifted centre. Both sets
@@ -456,7 +576,7 @@ fn surface_centred(
                     ok = (c - level).abs() < 0.05 * level;
                 }
                 if !ok || t.abs() >= max_shift {
-                    return (false, 0.0, 0.0, Vec3A::ZERO);
+                    return (false, 0.0, 0.0, Vec3A::ZERO, true);
                 }
                 lanes.begin(radius, h, level);
                 // Only the neighbours within R + h of the sphere's centre reach a sample.
@@ -481,10 +601,32 @@ fn surface_centred(
                     }
                 }
                 let u = uncovered as Real / samples as Real;
-                (true, u, 8.0 / radius * (u - 0.5), dir / samples as Real)
+                (
+                    true,
+                    u,
+                    8.0 / radius * (u - 0.5),
+                    dir / samples as Real,
+                    true,
+                )
             },
         )
         .collect();
+    if let Some(history) = history {
+        let ids = input.ids;
+        let top = ids.iter().map(|&id| key(id) + 1).max().unwrap_or(0);
+        if history.entries.len() < top {
+            history.entries.resize(top, Estimate::NONE);
+        }
+        for (i, m) in mc.iter().enumerate().filter(|(_, m)| m.4) {
+            history.entries[key(ids[i])] = Estimate {
+                step: input.step,
+                x: x[i],
+                surface: m.0,
+                u: m.1,
+                dir: m.3,
+            };
+        }
+    }
     times[1] = t_mc.elapsed().as_secs_f64();
     let surface = |j: usize| mc[j].0;
     let mut curvature: Vec<Real> = mc.iter().map(|m| m.2).collect();
@@ -641,7 +783,10 @@ fn ball_coverage(
 }
 
 /// Neighbour offsets and weights of one particle in SIMD lanes for the colour-field
-/// coverage: `a = R^2 + |o|^2`, `w = V norm` (padding lanes weigh nothing).
+/// coverage: `a = R^2 + |o|^2`, `w = V norm` (padding lanes weigh nothing). Each group
+/// of 8 lanes also has a bounding sphere, kept 8 groups to a vector (`gx`, `gy`, `gz`,
+/// and `gr`, the square of the radius plus `h`): a sample farther than that from a
+/// group's centre gets nothing from it, so [`ColorLanes::covers`] skips the group.
 #[derive(Default)]
 struct ColorLanes {
     ox: Vec<f32x8>,
@@ -651,6 +796,12 @@ struct ColorLanes {
     w: Vec<f32x8>,
     buf: [[f32; 8]; 5],
     k: usize,
+    gx: Vec<f32x8>,
+    gy: Vec<f32x8>,
+    gz: Vec<f32x8>,
+    gr: Vec<f32x8>,
+    gbuf: [[f32; 8]; 4],
+    g: usize,
     two_r: f32,
     h2: f32,
     level: f32,
@@ -664,6 +815,11 @@ impl ColorLanes {
         self.a.clear();
         self.w.clear();
         self.k = 0;
+        self.gx.clear();
+        self.gy.clear();
+        self.gz.clear();
+        self.gr.clear();
+        self.g = 0;
         self.two_r = 2.0 * radius;
         self.h2 = h * h;
         self.level = level;
@@ -686,6 +842,28 @@ impl ColorLanes {
     }
 
     fn flush(&mut self) {
+        // The group's bounding sphere: the centre of its box, the farthest lane from it.
+        let lanes =
+            || (0..self.k).map(|k| Vec3A::new(self.buf[0][k], self.buf[1][k], self.buf[2][k]));
+        let (lo, hi) = lanes().fold(
+            (Vec3A::splat(Real::MAX), Vec3A::splat(Real::MIN)),
+            |(lo, hi), o| (lo.min(o), hi.max(o)),
+        );
+        let centre = 0.5 * (lo + hi);
+        let radius = lanes().map(|o| (o - centre).length()).fold(0.0, Real::max);
+        // A margin of 1e-3: a lane of a skipped group lies so far beyond `h` from the
+        // sample that its rounded distance in `covers` is beyond `h` too (it would add
+        // exactly 0), so skipping changes no sum.
+        let reach = (self.h2.sqrt() + radius) * (1.0 + 1e-3);
+        let g = self.g;
+        self.gbuf[0][g] = centre.x;
+        self.gbuf[1][g] = centre.y;
+        self.gbuf[2][g] = centre.z;
+        self.gbuf[3][g] = reach * reach;
+        self.g += 1;
+        if self.g == 8 {
+            self.flush_groups();
+        }
         self.ox.push(f32x8::from(self.buf[0]));
         self.oy.push(f32x8::from(self.buf[1]));
         self.oz.push(f32x8::from(self.buf[2]));
@@ -695,13 +873,30 @@ impl ColorLanes {
         self.k = 0;
     }
 
+    /// Pushes the bounding spheres of 8 groups (padding groups are never reached).
+    fn flush_groups(&mut self) {
+        for k in self.g..8 {
+            self.gbuf[3][k] = -1.0;
+        }
+        self.gx.push(f32x8::from(self.gbuf[0]));
+        self.gy.push(f32x8::from(self.gbuf[1]));
+        self.gz.push(f32x8::from(self.gbuf[2]));
+        self.gr.push(f32x8::from(self.gbuf[3]));
+        self.g = 0;
+    }
+
     fn finish(&mut self) {
         if self.k > 0 {
             self.flush();
         }
+        if self.g > 0 {
+            self.flush_groups();
+        }
     }
 
-    /// Whether the colour field at `R d` exceeds the level.
+    /// Whether the colour field at `R d` exceeds the level. Every term of the sum is
+    /// non-negative, so the partial sums only grow and the answer does not depend on
+    /// where the early exit looks or on the groups skipped (which add exactly 0).
     #[inline]
     fn covers(&self, d: Vec3A) -> bool {
         let (dx, dy, dz) = (
@@ -710,13 +905,33 @@ impl ColorLanes {
             f32x8::splat(d.z * self.two_r),
         );
         let (h2, zero) = (f32x8::splat(self.h2), f32x8::ZERO);
+        let half_r = 0.5 * self.two_r;
+        let (px, py, pz) = (
+            f32x8::splat(d.x * half_r),
+            f32x8::splat(d.y * half_r),
+            f32x8::splat(d.z * half_r),
+        );
         let mut c = f32x8::ZERO;
-        for k in 0..self.a.len() {
-            let r2 = self.a[k] - (dx * self.ox[k] + dy * self.oy[k] + dz * self.oz[k]);
-            let q = (h2 - r2).max(zero);
-            c += self.w[k] * q * q * q;
-            if k % 2 == 1 && c.reduce_add() > self.level {
-                return true;
+        let mut summed = 0u32;
+        for chunk in 0..self.gr.len() {
+            let (ex, ey, ez) = (
+                px - self.gx[chunk],
+                py - self.gy[chunk],
+                pz - self.gz[chunk],
+            );
+            let mut reached = (ex * ex + ey * ey + ez * ez)
+                .simd_lt(self.gr[chunk])
+                .to_bitmask();
+            while reached != 0 {
+                let k = 8 * chunk + reached.trailing_zeros() as usize;
+                reached &= reached - 1;
+                let r2 = self.a[k] - (dx * self.ox[k] + dy * self.oy[k] + dz * self.oz[k]);
+                let q = (h2 - r2).max(zero);
+                c += self.w[k] * q * q * q;
+                summed += 1;
+                if summed % 2 == 0 && c.reduce_add() > self.level {
+                    return true;
+                }
             }
         }
         c.reduce_add() > self.level
@@ -818,6 +1033,8 @@ pub struct Zorilla2020Section {
     pub delta_gain: Option<Real>,
     /// See [`Zorilla2020Params::seed`].
     pub seed: Option<u32>,
+    /// See [`Zorilla2020Params::refresh_steps`].
+    pub refresh_steps: Option<u32>,
 }
 
 impl Zorilla2020Section {
@@ -845,7 +1062,14 @@ impl Zorilla2020Section {
             color_level: self.color_level.unwrap_or(d.color_level),
             delta_gain: self.delta_gain.unwrap_or(d.delta_gain),
             seed: self.seed.unwrap_or(d.seed),
+            refresh_steps: self.refresh_steps.unwrap_or(d.refresh_steps),
         };
+        if !(1..=64).contains(&p.refresh_steps) {
+            return Err((
+                "zorilla2020.refresh_steps",
+                format!("{} is not valid: must lie in 1..=64", p.refresh_steps),
+            ));
+        }
         if !(1..=1024).contains(&p.samples) {
             return Err((
                 "zorilla2020.samples",
