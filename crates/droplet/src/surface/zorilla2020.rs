@@ -351,7 +351,7 @@ impl History {
         let refresh = u64::from(refresh);
         let e = *self.entries.get(key(id))?;
         let young = e.step <= step && step - e.step < refresh;
-        let due = (u64::from(key(id) as u32) + step) % refresh == 0;
+        let due = (u64::from(key(id) as u32) + step).is_multiple_of(refresh);
         let near = (x - e.x).length_squared() < (REFRESH_DISTANCE * h).powi(2);
         (young && near && !due).then_some(e)
     }
@@ -929,7 +929,7 @@ impl ColorLanes {
                 let q = (h2 - r2).max(zero);
                 c += self.w[k] * q * q * q;
                 summed += 1;
-                if summed % 2 == 0 && c.reduce_add() > self.level {
+                if summed.is_multiple_of(2) && c.reduce_add() > self.level {
                     return true;
                 }
             }
