@@ -783,10 +783,7 @@ fn ball_coverage(
 }
 
 /// Neighbour offsets and weights of one particle in SIMD lanes for the colour-field
-/// coverage: `a = R^2 + |o|^2`, `w = V norm` (padding lanes weigh nothing). Each group
-/// of 8 lanes also has a bounding sphere, kept 8 groups to a vector (`gx`, `gy`, `gz`,
-/// and `gr`, the square of the radius plus `h`): a sample farther than that from a
-/// group's centre gets nothing from it, so [`ColorLanes::covers`] skips the group.
+/// coverage: `a = R^2 + |o|^2`, `w = V norm` (padding lanes weigh nothing).
 #[derive(Default)]
 struct ColorLanes {
     ox: Vec<f32x8>,
@@ -796,12 +793,6 @@ struct ColorLanes {
     w: Vec<f32x8>,
     buf: [[f32; 8]; 5],
     k: usize,
-    gx: Vec<f32x8>,
-    gy: Vec<f32x8>,
-    gz: Vec<f32x8>,
-    gr: Vec<f32x8>,
-    gbuf: [[f32; 8]; 4],
-    g: usize,
     two_r: f32,
     h2: f32,
     level: f32,
@@ -815,11 +806,6 @@ impl ColorLanes {
         self.a.clear();
         self.w.clear();
         self.k = 0;
-        self.gx.clear();
-        self.gy.clear();
-        self.gz.clear();
-        self.gr.clear();
-        self.g = 0;
         self.two_r = 2.0 * radius;
         self.h2 = h * h;
         self.level = level;
@@ -842,28 +828,6 @@ impl ColorLanes {
     }
 
     fn flush(&mut self) {
-        // The group's bounding sphere: the centre of its box, the farthest lane from it.
-        let lanes =
-            || (0..self.k).map(|k| Vec3A::new(self.buf[0][k], self.buf[1][k], self.buf[2][k]));
-        let (lo, hi) = lanes().fold(
-            (Vec3A::splat(Real::MAX), Vec3A::splat(Real::MIN)),
-            |(lo, hi), o| (lo.min(o), hi.max(o)),
-        );
-        let centre = 0.5 * (lo + hi);
-        let radius = lanes().map(|o| (o - centre).length()).fold(0.0, Real::max);
-        // A margin of 1e-3: a lane of a skipped group lies so far beyond `h` from the
-        // sample that its rounded distance in `covers` is beyond `h` too (it would add
-        // exactly 0), so skipping changes no sum.
-        let reach = (self.h2.sqrt() + radius) * (1.0 + 1e-3);
-        let g = self.g;
-        self.gbuf[0][g] = centre.x;
-        self.gbuf[1][g] = centre.y;
-        self.gbuf[2][g] = centre.z;
-        self.gbuf[3][g] = reach * reach;
-        self.g += 1;
-        if self.g == 8 {
-            self.flush_groups();
-        }
         self.ox.push(f32x8::from(self.buf[0]));
         self.oy.push(f32x8::from(self.buf[1]));
         self.oz.push(f32x8::from(self.buf[2]));
@@ -873,30 +837,13 @@ impl ColorLanes {
         self.k = 0;
     }
 
-    /// Pushes the bounding spheres of 8 groups (padding groups are never reached).
-    fn flush_groups(&mut self) {
-        for k in self.g..8 {
-            self.gbuf[3][k] = -1.0;
-        }
-        self.gx.push(f32x8::from(self.gbuf[0]));
-        self.gy.push(f32x8::from(self.gbuf[1]));
-        self.gz.push(f32x8::from(self.gbuf[2]));
-        self.gr.push(f32x8::from(self.gbuf[3]));
-        self.g = 0;
-    }
-
     fn finish(&mut self) {
         if self.k > 0 {
             self.flush();
         }
-        if self.g > 0 {
-            self.flush_groups();
-        }
     }
 
-    /// Whether the colour field at `R d` exceeds the level. Every term of the sum is
-    /// non-negative, so the partial sums only grow and the answer does not depend on
-    /// where the early exit looks or on the groups skipped (which add exactly 0).
+    /// Whether the colour field at `R d` exceeds the level.
     #[inline]
     fn covers(&self, d: Vec3A) -> bool {
         let (dx, dy, dz) = (
@@ -905,33 +852,13 @@ impl ColorLanes {
             f32x8::splat(d.z * self.two_r),
         );
         let (h2, zero) = (f32x8::splat(self.h2), f32x8::ZERO);
-        let half_r = 0.5 * self.two_r;
-        let (px, py, pz) = (
-            f32x8::splat(d.x * half_r),
-            f32x8::splat(d.y * half_r),
-            f32x8::splat(d.z * half_r),
-        );
         let mut c = f32x8::ZERO;
-        let mut summed = 0u32;
-        for chunk in 0..self.gr.len() {
-            let (ex, ey, ez) = (
-                px - self.gx[chunk],
-                py - self.gy[chunk],
-                pz - self.gz[chunk],
-            );
-            let mut reached = (ex * ex + ey * ey + ez * ez)
-                .simd_lt(self.gr[chunk])
-                .to_bitmask();
-            while reached != 0 {
-                let k = 8 * chunk + reached.trailing_zeros() as usize;
-                reached &= reached - 1;
-                let r2 = self.a[k] - (dx * self.ox[k] + dy * self.oy[k] + dz * self.oz[k]);
-                let q = (h2 - r2).max(zero);
-                c += self.w[k] * q * q * q;
-                summed += 1;
-                if summed.is_multiple_of(2) && c.reduce_add() > self.level {
-                    return true;
-                }
+        for k in 0..self.a.len() {
+            let r2 = self.a[k] - (dx * self.ox[k] + dy * self.oy[k] + dz * self.oz[k]);
+            let q = (h2 - r2).max(zero);
+            c += self.w[k] * q * q * q;
+            if k % 2 == 1 && c.reduce_add() > self.level {
+                return true;
             }
         }
         c.reduce_add() > self.level
