@@ -630,46 +630,55 @@ fn surface_centred(
     times[1] = t_mc.elapsed().as_secs_f64();
     let surface = |j: usize| mc[j].0;
     let mut curvature: Vec<Real> = mc.iter().map(|m| m.2).collect();
-    // Smoothing over the surface particles; the last pass also carries the curvature to
-    // every particle with a surface neighbour.
-    let passes = params.curvature_smoothing + 1;
-    for pass in 0..passes {
-        let last = pass + 1 == passes;
+    // Smoothing over the surface particles.
+    for _ in 0..params.curvature_smoothing {
         let prev = curvature;
         curvature = (0..n)
             .into_par_iter()
             .with_min_len(MIN_LEN)
             .map(|i| {
-                if surface(i) && last {
-                    return prev[i];
+                if surface(i) {
+                    shepard_mean(lists, x, &poly6, &prev, i, &surface)
+                } else {
+                    0.0
                 }
-                if !surface(i) && !last {
-                    return 0.0;
-                }
-                shepard_mean(lists, x, &poly6, &prev, i, &surface)
             })
             .collect();
     }
-    // Normals: kernel-weighted sum of the surface neighbours' mean uncovered directions
-    // (each the direction of its sphere's uncovered cap, the surface normal at the scale
-    // of R), for every particle that carries a curvature.
-    let normal: Vec<Vec3A> = (0..n)
+    // One more pass carries the curvature to every particle with a surface neighbour, and
+    // its weights give the normal: the kernel-weighted sum of the surface neighbours' mean
+    // uncovered directions (each the direction of its sphere's uncovered cap, the surface
+    // normal at the scale of R), for every particle that carries a curvature.
+    let prev = curvature;
+    let (curvature, normal): (Vec<Real>, Vec<Vec3A>) = (0..n)
         .into_par_iter()
         .with_min_len(MIN_LEN)
         .map(|i| {
-            if curvature[i] == 0.0 {
-                return Vec3A::ZERO;
-            }
-            let mut s = Vec3A::ZERO;
+            let (mut s, mut w, mut m) = (0.0, 0.0, Vec3A::ZERO);
             for &j in lists.of(i) {
                 let j = j as usize;
                 if surface(j) {
-                    s += poly6.value_r2((x[i] - x[j]).length_squared()) * mc[j].3;
+                    let wij = poly6.value_r2((x[i] - x[j]).length_squared());
+                    s += wij * prev[j];
+                    w += wij;
+                    m += wij * mc[j].3;
                 }
             }
-            s.normalize_or_zero()
+            let k = match (surface(i), w > 0.0) {
+                (true, _) => prev[i],
+                (false, true) => s / w,
+                (false, false) => 0.0,
+            };
+            (
+                k,
+                if k == 0.0 {
+                    Vec3A::ZERO
+                } else {
+                    m.normalize_or_zero()
+                },
+            )
         })
-        .collect();
+        .unzip();
     Diagnostics {
         candidate,
         uncovered: mc.iter().map(|m| if m.0 { m.1 } else { 0.0 }).collect(),
