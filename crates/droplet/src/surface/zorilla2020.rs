@@ -13,7 +13,10 @@
 //!    steps, at most `h / 2`; a candidate farther from it is interior after all), and
 //!    `samples` Halton points on the sphere of radius `R = sample_radius h` around that
 //!    surface point are tested: a point is covered where `c > color_level`. The
-//!    uncovered fraction `u_i` and the mean uncovered direction `m_i` are recorded.
+//!    uncovered fraction `u_i` and the mean uncovered direction `m_i` are recorded. The
+//!    stage keeps them by particle id for up to `refresh_steps` steps ([`History`]): each
+//!    step samples the candidates due by id, those without a usable estimate, and those
+//!    that moved more than [`REFRESH_DISTANCE`]` h` since theirs.
 //! 3. **Curvature**: a sphere of radius `R` centred on a spherical surface of mean
 //!    curvature `kappa` (sum of the principal curvatures) lies outside it over exactly
 //!    `u = 1/2 + R kappa / 8` of its area, so `kappa_i = (8 / R)(u_i - 1/2)`: no
@@ -164,7 +167,8 @@ fn sample_start(seed: u32, step: u64, x: Vec3A, n: usize) -> usize {
 pub struct Diagnostics {
     /// 1 where the classifier marked the particle as a surface candidate.
     pub candidate: Vec<u8>,
-    /// Monte Carlo uncovered fraction (0 for non-candidates).
+    /// Monte Carlo uncovered fraction (0 for non-candidates; a kept one where the
+    /// stage reused an estimate).
     pub uncovered: Vec<Real>,
     /// Smoothed unit normal (outward; zero off the surface).
     pub normal: Vec<Vec3A>,
@@ -351,7 +355,7 @@ impl History {
         let refresh = u64::from(refresh);
         let e = *self.entries.get(key(id))?;
         let young = e.step <= step && step - e.step < refresh;
-        let due = (u64::from(key(id) as u32) + step).is_multiple_of(refresh);
+        let due = (key(id) as u64 + step).is_multiple_of(refresh);
         let near = (x - e.x).length_squared() < (REFRESH_DISTANCE * h).powi(2);
         (young && near && !due).then_some(e)
     }
