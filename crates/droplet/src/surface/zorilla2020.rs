@@ -582,7 +582,7 @@ fn surface_centred(
                 if !ok || t.abs() >= max_shift {
                     return (false, 0.0, 0.0, Vec3A::ZERO, true);
                 }
-                lanes.begin(radius, h, level);
+                lanes.begin(radius, h, level, outward);
                 // Only the neighbours within R + h of the sphere's centre reach a sample.
                 let shift = t * outward;
                 let sample_reach = radius + h;
@@ -796,7 +796,11 @@ fn ball_coverage(
 }
 
 /// Neighbour offsets and weights of one particle in SIMD lanes for the colour-field
-/// coverage: `a = R^2 + |o|^2`, `w = V norm` (padding lanes weigh nothing).
+/// coverage: `a = R^2 + |o|^2`, `w = V norm` (padding lanes weigh nothing). The lanes are
+/// ordered by the neighbours' height `o . n` along the outward normal `n` (bucketed by
+/// half support radii), and each group of 8 keeps the range of heights in it: a sample
+/// at `R d` reaches only the neighbours whose height lies within `h` of its own, `R d .
+/// n`, so [`ColorLanes::covers`] sums only the groups whose range meets that window.
 #[derive(Default)]
 struct ColorLanes {
     ox: Vec<f32x8>,
@@ -804,59 +808,94 @@ struct ColorLanes {
     oz: Vec<f32x8>,
     a: Vec<f32x8>,
     w: Vec<f32x8>,
-    buf: [[f32; 8]; 5],
-    k: usize,
+    /// Lowest and highest height `o . n` of each group.
+    low: Vec<f32>,
+    high: Vec<f32>,
+    /// The neighbours pushed, with their bucket of height, before they are ordered.
+    pushed: Vec<(Vec3A, f32, u8)>,
+    counts: [u32; BUCKETS],
+    order: Vec<u32>,
     two_r: f32,
     h2: f32,
     level: f32,
+    normal: Vec3A,
 }
 
+/// Buckets of height `o . n` in [`ColorLanes`]: half support radii over `+-(R + h)`, at
+/// most `+-3 h` (`sample_radius <= 2`).
+const BUCKETS: usize = 12;
+
 impl ColorLanes {
-    fn begin(&mut self, radius: Real, h: Real, level: Real) {
+    fn begin(&mut self, radius: Real, h: Real, level: Real, normal: Vec3A) {
+        self.pushed.clear();
+        self.counts = [0; BUCKETS];
+        self.two_r = 2.0 * radius;
+        self.h2 = h * h;
+        self.level = level;
+        self.normal = normal;
+    }
+
+    #[inline]
+    fn push(&mut self, o: Vec3A, w: Real) {
+        let h = self.h2.sqrt();
+        let height = o.dot(self.normal);
+        let bucket = (((height + 3.0 * h) * (2.0 / h)) as usize).min(BUCKETS - 1);
+        self.counts[bucket] += 1;
+        self.pushed.push((o, w, bucket as u8));
+    }
+
+    /// Orders the pushed neighbours by bucket (a counting sort, stable) and fills the
+    /// lanes and the groups' height ranges.
+    fn finish(&mut self) {
         self.ox.clear();
         self.oy.clear();
         self.oz.clear();
         self.a.clear();
         self.w.clear();
-        self.k = 0;
-        self.two_r = 2.0 * radius;
-        self.h2 = h * h;
-        self.level = level;
-        self.buf = [[0.0; 8]; 5];
-        self.buf[3] = [radius * radius; 8];
-    }
-
-    #[inline]
-    fn push(&mut self, o: Vec3A, w: Real) {
-        let k = self.k;
-        self.buf[0][k] = o.x;
-        self.buf[1][k] = o.y;
-        self.buf[2][k] = o.z;
-        self.buf[3][k] = 0.25 * self.two_r * self.two_r + o.length_squared();
-        self.buf[4][k] = w;
-        self.k += 1;
-        if self.k == 8 {
-            self.flush();
+        self.low.clear();
+        self.high.clear();
+        let mut start = [0usize; BUCKETS];
+        let mut sum = 0;
+        for (s, &c) in start.iter_mut().zip(&self.counts) {
+            *s = sum;
+            sum += c as usize;
+        }
+        self.order.resize(self.pushed.len(), 0);
+        for (k, p) in self.pushed.iter().enumerate() {
+            let b = p.2 as usize;
+            self.order[start[b]] = k as u32;
+            start[b] += 1;
+        }
+        let r2 = 0.25 * self.two_r * self.two_r;
+        for group in self.order.chunks(8) {
+            let mut buf = [[0.0f32; 8]; 5];
+            let (mut low, mut high) = (Real::MAX, Real::MIN);
+            for (l, &k) in group.iter().enumerate() {
+                let (o, w, _) = self.pushed[k as usize];
+                buf[0][l] = o.x;
+                buf[1][l] = o.y;
+                buf[2][l] = o.z;
+                buf[3][l] = r2 + o.length_squared();
+                buf[4][l] = w;
+                let height = o.dot(self.normal);
+                low = low.min(height);
+                high = high.max(height);
+            }
+            self.ox.push(f32x8::from(buf[0]));
+            self.oy.push(f32x8::from(buf[1]));
+            self.oz.push(f32x8::from(buf[2]));
+            self.a.push(f32x8::from(buf[3]));
+            self.w.push(f32x8::from(buf[4]));
+            self.low.push(low);
+            self.high.push(high);
         }
     }
 
-    fn flush(&mut self) {
-        self.ox.push(f32x8::from(self.buf[0]));
-        self.oy.push(f32x8::from(self.buf[1]));
-        self.oz.push(f32x8::from(self.buf[2]));
-        self.a.push(f32x8::from(self.buf[3]));
-        self.w.push(f32x8::from(self.buf[4]));
-        self.buf = [[0.0; 8]; 5];
-        self.k = 0;
-    }
-
-    fn finish(&mut self) {
-        if self.k > 0 {
-            self.flush();
-        }
-    }
-
-    /// Whether the colour field at `R d` exceeds the level.
+    /// Whether the colour field at `R d` exceeds the level. Every term of the sum is
+    /// non-negative, so the partial sums only grow: the answer does not depend on where
+    /// the early exit looks, nor on the groups left out, whose lanes all lie farther than
+    /// `h` from the sample along the normal alone (with a margin of 1e-3 h, so that their
+    /// rounded distances exceed `h` too and they would add exactly 0).
     #[inline]
     fn covers(&self, d: Vec3A) -> bool {
         let (dx, dy, dz) = (
@@ -865,12 +904,39 @@ impl ColorLanes {
             f32x8::splat(d.z * self.two_r),
         );
         let (h2, zero) = (f32x8::splat(self.h2), f32x8::ZERO);
+        let height = 0.5 * self.two_r * d.dot(self.normal);
+        let reach = self.h2.sqrt() * (1.0 + 1e-3);
+        let (lo, hi) = (height - reach, height + reach);
         let mut c = f32x8::ZERO;
-        for k in 0..self.a.len() {
+        let mut summed = 0u32;
+        // From the groups at the sample's own height outwards, nearer side first: the
+        // nearest neighbours weigh most, so a covered sample stops soonest.
+        let n = self.a.len();
+        let mut up = self.low.iter().position(|&l| l >= height).unwrap_or(n);
+        let mut down = up;
+        loop {
+            let up_open = up < n && self.low[up] <= hi;
+            let down_open = down > 0 && self.high[down - 1] >= lo;
+            let k = match (up_open, down_open) {
+                (false, false) => break,
+                (true, false) => up,
+                (false, true) => down - 1,
+                (true, true) if self.low[up] - height <= height - self.high[down - 1] => up,
+                (true, true) => down - 1,
+            };
+            if k == up {
+                up += 1;
+            } else {
+                down -= 1;
+            }
+            if self.high[k] < lo || self.low[k] > hi {
+                continue;
+            }
             let r2 = self.a[k] - (dx * self.ox[k] + dy * self.oy[k] + dz * self.oz[k]);
             let q = (h2 - r2).max(zero);
             c += self.w[k] * q * q * q;
-            if k % 2 == 1 && c.reduce_add() > self.level {
+            summed += 1;
+            if summed.is_multiple_of(2) && c.reduce_add() > self.level {
                 return true;
             }
         }
