@@ -97,43 +97,64 @@ impl PairTerm for ColorFieldTerm {
 /// surface search 1), summed in SIMD lanes over the density pass's lists (in list order;
 /// lanes reduced in a fixed order, so the result does not depend on the thread count).
 pub fn color_gradients(input: &SurfaceInput, scale: Real, normals: &mut Vec<Vec3A>) {
-    let (x, volume) = (input.positions, input.volumes);
-    let h = input.support_radius;
-    let h2 = f32x4::splat(h * h);
-    // poly6's gradient is gradient_norm q^2 x_ij, q = h^2 - r^2.
-    let factor = scale * Poly6::new(h).gradient_norm();
-    let lane = f32x4::from(std::array::from_fn::<Real, LANES, _>(|l| l as Real));
-    normals.resize(x.len(), Vec3A::ZERO);
+    let at = ColorGradient::new(input, scale);
+    normals.resize(input.positions.len(), Vec3A::ZERO);
     normals
         .par_iter_mut()
         .enumerate()
         .with_min_len(MIN_LEN)
-        .for_each(|(i, n)| {
-            let x_i = x[i];
-            let (xi, yi, zi) = (
-                f32x4::splat(x_i.x),
-                f32x4::splat(x_i.y),
-                f32x4::splat(x_i.z),
-            );
-            let mut acc = [f32x4::ZERO; 3];
-            for chunk in input.neighbours.of(i).chunks(LANES) {
-                let j: [usize; LANES] =
-                    std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(chunk[0]) as usize);
-                let live = lane.simd_lt(f32x4::splat(chunk.len() as Real));
-                let [xj, yj, zj] = gather_lanes(x, &j);
-                let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
-                let q = (h2 - (dx * dx + dy * dy + dz * dz)).fast_max(f32x4::ZERO);
-                let w = (gather_scalars(volume, &j) * q * q) & live;
-                acc[0] += w * dx;
-                acc[1] += w * dy;
-                acc[2] += w * dz;
-            }
-            *n = Vec3A::new(
-                acc[0].reduce_add(),
-                acc[1].reduce_add(),
-                acc[2].reduce_add(),
-            ) * factor;
-        });
+        .for_each(|(i, n)| *n = at.of(input, i));
+}
+
+/// The sum of [`color_gradients`] for one slot at a time (for a pass that reads the same
+/// neighbours for something else too, as zorilla2020's classification).
+pub struct ColorGradient {
+    h2: f32x4,
+    factor: Real,
+    lane: f32x4,
+}
+
+impl ColorGradient {
+    /// The gradient times `scale`, for `input`'s support radius.
+    pub fn new(input: &SurfaceInput, scale: Real) -> Self {
+        let h = input.support_radius;
+        Self {
+            h2: f32x4::splat(h * h),
+            // poly6's gradient is gradient_norm q^2 x_ij, q = h^2 - r^2.
+            factor: scale * Poly6::new(h).gradient_norm(),
+            lane: f32x4::from(std::array::from_fn::<Real, LANES, _>(|l| l as Real)),
+        }
+    }
+
+    /// The gradient of slot `i`.
+    #[inline(always)]
+    pub fn of(&self, input: &SurfaceInput, i: usize) -> Vec3A {
+        let (x, volume) = (input.positions, input.volumes);
+        let x_i = x[i];
+        let (xi, yi, zi) = (
+            f32x4::splat(x_i.x),
+            f32x4::splat(x_i.y),
+            f32x4::splat(x_i.z),
+        );
+        let mut acc = [f32x4::ZERO; 3];
+        for chunk in input.neighbours.of(i).chunks(LANES) {
+            let j: [usize; LANES] =
+                std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(chunk[0]) as usize);
+            let live = self.lane.simd_lt(f32x4::splat(chunk.len() as Real));
+            let [xj, yj, zj] = gather_lanes(x, &j);
+            let (dx, dy, dz) = (xi - xj, yi - yj, zi - zj);
+            let q = (self.h2 - (dx * dx + dy * dy + dz * dz)).fast_max(f32x4::ZERO);
+            let w = (gather_scalars(volume, &j) * q * q) & live;
+            acc[0] += w * dx;
+            acc[1] += w * dy;
+            acc[2] += w * dz;
+        }
+        Vec3A::new(
+            acc[0].reduce_add(),
+            acc[1].reduce_add(),
+            acc[2].reduce_add(),
+        ) * self.factor
+    }
 }
 
 #[cfg(test)]

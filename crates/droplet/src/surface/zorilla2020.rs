@@ -308,8 +308,9 @@ pub fn compute(input: &SurfaceInput, params: &Zorilla2020Params) -> Diagnostics 
     compute_timed(input, params).0
 }
 
-/// [`compute`], and the wall time of its stages (s): classification, Monte Carlo
-/// coverage, normals and curvature (with their smoothing), total.
+/// [`compute`], and the wall time of its stages (s): classification (with the colour
+/// gradients, which share its loop, for [`Coverage::ColorField`]), Monte Carlo coverage,
+/// normals and curvature (with their smoothing), total.
 pub fn compute_timed(input: &SurfaceInput, params: &Zorilla2020Params) -> (Diagnostics, [f64; 4]) {
     compute_with(input, params, None)
 }
@@ -392,27 +393,41 @@ fn compute_with(
     let samples = (params.samples as usize).clamp(1, 1024);
     let radius = params.sample_radius * h;
 
-    // 1. Classification.
+    // 1. Classification; with the colour-field coverage, the colour gradient of every
+    // particle from the same neighbours (it points into the fluid).
     let t_class = std::time::Instant::now();
-    let candidate: Vec<u8> = (0..n)
-        .into_par_iter()
-        .with_min_len(MIN_LEN)
-        .map(|i| {
-            let nb = lists.others(i).map(|j| x[j]);
-            params.classifier.is_surface(&features(x[i], nb, h)) as u8
-        })
-        .collect();
-    times[0] = t_class.elapsed().as_secs_f64();
-
+    let classify = |i: usize| {
+        let nb = lists.others(i).map(|j| x[j]);
+        params.classifier.is_surface(&features(x[i], nb, h)) as u8
+    };
     if params.coverage == Coverage::ColorField {
+        let gradient = super::color_field::ColorGradient::new(input, 1.0);
+        let (candidate, color_gradient): (Vec<u8>, Vec<Vec3A>) = (0..n)
+            .into_par_iter()
+            .with_min_len(MIN_LEN)
+            .map(|i| (classify(i), gradient.of(input, i)))
+            .unzip();
+        times[0] = t_class.elapsed().as_secs_f64();
         let d = surface_centred(
-            input, params, candidate, samples, radius, history, &mut times,
+            input,
+            params,
+            candidate,
+            color_gradient,
+            history,
+            &mut times,
         );
         let total = t_all.elapsed().as_secs_f64();
         times[2] = total - times[0] - times[1];
         times[3] = total;
         return (d, times);
     }
+
+    let candidate: Vec<u8> = (0..n)
+        .into_par_iter()
+        .with_min_len(MIN_LEN)
+        .map(classify)
+        .collect();
+    times[0] = t_class.elapsed().as_secs_f64();
 
     // 2. Monte Carlo coverage of the candidates (the paper's ball test).
     let cover = params.cover_radius * h;
@@ -501,12 +516,13 @@ fn surface_centred(
     input: &SurfaceInput,
     params: &Zorilla2020Params,
     candidate: Vec<u8>,
-    samples: usize,
-    radius: Real,
+    color_gradient: Vec<Vec3A>,
     mut history: Option<&mut History>,
     times: &mut [f64; 4],
 ) -> Diagnostics {
     let (x, lists, h) = (input.positions, input.neighbours, input.support_radius);
+    let samples = (params.samples as usize).clamp(1, 1024);
+    let radius = params.sample_radius * h;
     if let Some(history) = history.as_deref_mut() {
         let made_with = Some((*params, h));
         if history.made_with != made_with {
@@ -522,9 +538,6 @@ fn surface_centred(
     let level = params.color_level;
     let table = halton_table();
     let max_shift = MAX_SHIFT * h;
-    // Colour gradient of every particle from its list (points into the fluid).
-    let mut color_gradient = Vec::new();
-    super::color_field::color_gradients(input, 1.0, &mut color_gradient);
     let t_mc = std::time::Instant::now();
     // (surface, u, kappa, mean uncovered direction, sampled this step) per slot.
     let mc: Vec<(bool, Real, Real, Vec3A, bool)> = (0..n)
