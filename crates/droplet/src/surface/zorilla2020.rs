@@ -362,10 +362,14 @@ impl History {
     }
 }
 
-/// A particle's index in [`History::entries`].
+/// The id bit that marks a ghost (`simulation::GHOST_ID_FLAG`, which this module does not
+/// import: the engine sits above the surface methods; a test checks they agree).
+const GHOST_BIT: u32 = 1 << 31;
+
+/// A particle's index in [`History::entries`]: its id without the ghost bit.
 #[inline]
 fn key(id: u32) -> usize {
-    (id & !crate::simulation::GHOST_ID_FLAG) as usize
+    (id & !GHOST_BIT) as usize
 }
 
 /// [`compute_timed`] as the stage runs it: the kept estimates of `history` reused where
@@ -1150,6 +1154,12 @@ mod tests {
         let s: Zorilla2020Section = toml::from_str("classifier = \"/nonexistent.json\"").unwrap();
         assert_eq!(s.params().unwrap_err().0, "zorilla2020.classifier");
         assert!(toml::from_str::<Zorilla2020Section>("sampels = 3").is_err());
+    }
+
+    #[test]
+    fn the_ghost_bit_is_the_engines() {
+        assert_eq!(GHOST_BIT, crate::simulation::GHOST_ID_FLAG);
+        assert_eq!(key(7 | GHOST_BIT), 7);
     }
 
     #[test]
