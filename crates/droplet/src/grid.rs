@@ -278,9 +278,9 @@ impl Grid {
     /// Calls `f(range)` for slot ranges that hold every particle within `radius` of `x`
     /// (and some a little farther: the caller tests the distance), in ascending slot
     /// order: the rows of cells that the ball reaches, each cut to the half cells along x
-    /// that the ball's slice through the row spans. A ball of radius `2.25 h` scans about
-    /// a seventh of the particles that [`Grid::for_each_range_within`]'s cube of cells
-    /// holds. Valid after the arrays were reordered with the permutation.
+    /// that the ball's slice through the row spans. A ball of radius `2.25 h` has a
+    /// seventh of the volume of the `7^3` cells that [`Grid::for_each_range_within`]
+    /// visits for it. Valid after the arrays were reordered with the permutation.
     pub fn for_each_range_in_ball(&self, x: Vec3A, radius: Real, mut f: impl FnMut(Range<usize>)) {
         let q = self.cell_units(x);
         // In cell units, with a margin for the rounding of the particles' cell units.
