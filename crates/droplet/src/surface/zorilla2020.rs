@@ -1156,6 +1156,62 @@ mod tests {
         assert!(toml::from_str::<Zorilla2020Section>("sampels = 3").is_err());
     }
 
+    /// The height-ordered lanes leave out only groups that add nothing: every sample's
+    /// answer equals the colour field summed over all neighbours, away from the level by
+    /// more than the rounding.
+    #[test]
+    fn the_coverage_lanes_answer_as_the_full_sum_does() {
+        let (h, radius) = (0.02, 1.25 * 0.02);
+        let reach = radius + h;
+        let mut next = crate::test_support::lcg(11);
+        // A half-filled ball of neighbours below a tilted surface, with uneven weights.
+        let normal = Vec3A::new(0.3, -0.4, 0.866).normalize();
+        let mut neighbours = Vec::new();
+        while neighbours.len() < 300 {
+            let o = (Vec3A::new(next(), next(), next()) * 2.0 - Vec3A::ONE) * reach;
+            if o.length() < reach && o.dot(normal) < 0.2 * h {
+                neighbours.push((o, 0.5 + next()));
+            }
+        }
+        let field = |p: Vec3A| -> f64 {
+            neighbours
+                .iter()
+                .map(|&(o, w)| {
+                    let q = (h * h - (p - o).length_squared()).max(0.0) as f64;
+                    w as f64 * q * q * q
+                })
+                .sum()
+        };
+        let table = halton_table();
+        let dirs = &table[..2000];
+        let mut values: Vec<f64> = dirs.iter().map(|&d| field(radius * d)).collect();
+        let level = {
+            let mut v = values.clone();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let mut lanes = ColorLanes::default();
+        lanes.begin(radius, h, level as Real, normal);
+        for &(o, w) in &neighbours {
+            lanes.push(o, w);
+        }
+        lanes.finish();
+        let (mut checked, mut covered) = (0, 0);
+        for (&d, c) in dirs.iter().zip(values.drain(..)) {
+            if (c - level).abs() < 1e-4 * level {
+                continue;
+            }
+            assert_eq!(
+                lanes.covers(d),
+                c > level,
+                "sample {d}: field {c}, level {level}"
+            );
+            checked += 1;
+            covered += usize::from(c > level);
+        }
+        assert!(checked > 1900 && covered > 500 && checked - covered > 500);
+    }
+
     #[test]
     fn the_ghost_bit_is_the_engines() {
         assert_eq!(GHOST_BIT, crate::simulation::GHOST_ID_FLAG);
