@@ -828,12 +828,14 @@ struct ColorLanes {
     /// Lowest and highest height `o . n` of each group.
     low: Vec<f32>,
     high: Vec<f32>,
-    /// The neighbours pushed, with their bucket of height, before they are ordered.
-    pushed: Vec<(Vec3A, f32, u8)>,
+    /// The neighbours pushed, with their height and its bucket, before they are ordered.
+    pushed: Vec<(Vec3A, f32, f32, u8)>,
     counts: [u32; BUCKETS],
     order: Vec<u32>,
     two_r: f32,
     h2: f32,
+    /// `sqrt(h2)`, once per particle.
+    h: f32,
     level: f32,
     normal: Vec3A,
 }
@@ -848,17 +850,18 @@ impl ColorLanes {
         self.counts = [0; BUCKETS];
         self.two_r = 2.0 * radius;
         self.h2 = h * h;
+        self.h = self.h2.sqrt();
         self.level = level;
         self.normal = normal;
     }
 
     #[inline]
     fn push(&mut self, o: Vec3A, w: Real) {
-        let h = self.h2.sqrt();
+        let h = self.h;
         let height = o.dot(self.normal);
         let bucket = (((height + 3.0 * h) * (2.0 / h)) as usize).min(BUCKETS - 1);
         self.counts[bucket] += 1;
-        self.pushed.push((o, w, bucket as u8));
+        self.pushed.push((o, w, height, bucket as u8));
     }
 
     /// Orders the pushed neighbours by bucket (a counting sort, stable) and fills the
@@ -879,7 +882,7 @@ impl ColorLanes {
         }
         self.order.resize(self.pushed.len(), 0);
         for (k, p) in self.pushed.iter().enumerate() {
-            let b = p.2 as usize;
+            let b = p.3 as usize;
             self.order[start[b]] = k as u32;
             start[b] += 1;
         }
@@ -888,13 +891,12 @@ impl ColorLanes {
             let mut buf = [[0.0f32; 8]; 5];
             let (mut low, mut high) = (Real::MAX, Real::MIN);
             for (l, &k) in group.iter().enumerate() {
-                let (o, w, _) = self.pushed[k as usize];
+                let (o, w, height, _) = self.pushed[k as usize];
                 buf[0][l] = o.x;
                 buf[1][l] = o.y;
                 buf[2][l] = o.z;
                 buf[3][l] = r2 + o.length_squared();
                 buf[4][l] = w;
-                let height = o.dot(self.normal);
                 low = low.min(height);
                 high = high.max(height);
             }
@@ -922,7 +924,7 @@ impl ColorLanes {
         );
         let (h2, zero) = (f32x8::splat(self.h2), f32x8::ZERO);
         let height = 0.5 * self.two_r * d.dot(self.normal);
-        let reach = self.h2.sqrt() * (1.0 + 1e-3);
+        let reach = self.h * (1.0 + 1e-3);
         let (lo, hi) = (height - reach, height + reach);
         let mut c = f32x8::ZERO;
         let mut summed = 0u32;
