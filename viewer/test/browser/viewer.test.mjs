@@ -55,14 +55,18 @@ let context;
 let page;
 let work;
 
-/** Polls `probe` until it returns a truthy value; fails with `message` after `ms`. */
+/** Polls `probe` until it returns a truthy value; fails with `message` (a string, or an
+ * async function that gives one at the timeout) after `ms`. */
 async function waitFor(probe, message, ms = 15000, every = 50) {
   const deadline = Date.now() + ms;
   let last;
   for (;;) {
     last = await probe();
     if (last) return last;
-    if (Date.now() > deadline) throw new Error(`timed out after ${ms} ms: ${message}`);
+    if (Date.now() > deadline) {
+      const what = typeof message === 'function' ? await message() : message;
+      throw new Error(`timed out after ${ms} ms: ${what}`);
+    }
     await new Promise((r) => setTimeout(r, every));
   }
 }
@@ -444,7 +448,7 @@ async function canvasStats(cx, cy, r, r2) {
   );
 }
 
-test('surface mode draws a continuous body of water with highlights, and the controls still work', { timeout: 90000 }, async () => {
+test('surface mode draws a continuous body of water with highlights, and the controls still work', { timeout: 150000 }, async () => {
   // A ball at rest in mid-air: pause, reset, gravity off, resume.
   const gen = (await state()).generation;
   if (!(await state()).paused) await page.click('#pause');
@@ -492,13 +496,20 @@ test('surface mode draws a continuous body of water with highlights, and the con
   console.log(`  surface mode: ${fps.toFixed(1)} page frames/s (SwiftShader, ${g.n} particles, depth targets at ${await droplet('d.fluidResolution()')} x the canvas)`);
   assert.ok(fps > 1, `surface mode renders (${fps} fps)`);
 
-  // The box still turns and gravity still changes while the surface is drawn.
+  // The box still turns and gravity still changes while the surface is drawn. Software
+  // rendering of the surface can take the page's main thread for seconds per frame on a
+  // loaded 2-core host (the page handles a state message between frames), so these waits
+  // allow 40 s, and a timeout says whether the control left the page.
+  const slow = 40000;
+  const sent = async () => `${await droplet('d.controlsSent')} controls sent, ${(await droplet('d.fps')).toFixed(2)} page frames/s`;
   const q0 = (await state()).box.quaternion;
   await page.focus('#view canvas');
   await page.keyboard.press('ArrowRight');
-  await waitFor(async () => angleBetween((await state()).box.quaternion, q0) > 0.05, 'the box to turn in surface mode');
+  await waitFor(async () => angleBetween((await state()).box.quaternion, q0) > 0.05, 'the box to turn in surface mode', slow);
+  const before = await droplet('d.controlsSent');
   await page.click('#gravity-fixed');
-  await waitFor(async () => (await state())?.gravity.mode === 'fixed', 'gravity fixed in surface mode');
+  await waitFor(async () => (await state())?.gravity.mode === 'fixed',
+    async () => `gravity fixed in surface mode (${before} controls sent before the click; now ${await sent()})`, slow);
   await page.waitForTimeout(500);
   await page.screenshot({ path: join(artifacts, 'surface-rotated.png') });
 
