@@ -8,8 +8,9 @@
 # For each kinematic viscosity NU (SPlisHSPlasH "Standard viscosity", fluid and walls)
 # Droplet runs with the dynamic viscosity MU = 1000 NU (its walls default to the same).
 #
-# Prints a markdown table of the state at the end, and one of the r.m.s. speed split into the
-# flow's and the particles' own (SCALES=1 of the example, scales() of the peer driver); appends every JSON line (samples
+# Prints a markdown table of the state at the end, one of the r.m.s. speed split into the
+# flow's and the particles' own (SCALES=1 of the example, scales() of the peer driver), and
+# one of the own motion by region (top 4 cm, near a wall, bulk); appends every JSON line (samples
 # every 0.25 s, SPlisHSPlasH's summary) to peers/results-resting_tank.jsonl (ignored), tagged with "run".
 #
 # Needs: cargo build --release -p droplet --example resting_tank, and peers/.venv with
@@ -20,13 +21,15 @@
 # y in [-0.25, -0.03], 25 x 11 x 25 = 6,875 particles): the issue's block has a 3 cm gap to
 # each side wall and slumps into it at the start, so its first second is a small dam break.
 #
-# usage: [FILLED=1] peers/resting_tank.sh [NU...]   (default: 0 0.001 0.01)
+# DT=5e-4 runs both codes at half the issue's fixed step (default 1e-3 s).
+#
+# usage: [FILLED=1] [DT=S] peers/resting_tank.sh [NU...]   (default: 0 0.001 0.01)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 NUS=("$@")
 [ ${#NUS[@]} -eq 0 ] && NUS=(0 0.001 0.01)
 DURATION=${DURATION:-2}
-DT=1e-3
+DT=${DT:-1e-3}
 FILLED=${FILLED:-0}
 FILLED_FLAG=()
 [ "$FILLED" = 1 ] && FILLED_FLAG=(--filled)
@@ -45,6 +48,7 @@ droplet_json() { # nu mu build
   python3 -c '
 import json, sys
 nu, mu, build, filled = float(sys.argv[1]), float(sys.argv[2]), sys.argv[3], sys.argv[4] == "1"
+dt = float(sys.argv[5])
 for line in sys.stdin:
     w = line.split()
     if "t" not in w or "rms" not in w:
@@ -55,9 +59,12 @@ for line in sys.stdin:
                       "mean_rho_err_pct": get("mean_rho_err"),
                       "rms_flow": get("flow") if "flow" in w else None,
                       "rms_own": get("own") if "own" in w else None,
+                      **{k: get(k) for k in ("own_top", "own_wall", "own_bulk") if k in w},
+                      **{"n_" + k[4:]: int(w[w.index(k) + 2].strip("()"))
+                         for k in ("own_top", "own_wall", "own_bulk") if k in w},
                       "max_rho_err_pct": get("max_err"), "com_y": get("com_y"),
-                      "build_sha256": build, "filled": filled}))
-' "$1" "$2" "$3" "$FILLED"
+                      "build_sha256": build, "filled": filled, "dt": dt}))
+' "$1" "$2" "$3" "$FILLED" "$DT"
 }
 
 for nu in "${NUS[@]}"; do
@@ -70,18 +77,18 @@ for nu in "${NUS[@]}"; do
   SCALES=1 FILLED=$FILLED "$TMP/resting_tank" dfsph "$mu" $DT $DURATION | droplet_json "$nu" "$mu" "$BUILD" >>"$TMP/rows"
 done
 
-python3 - "$TMP/rows" "$OUT" "$RUN" "$DURATION" <<'EOF'
+python3 - "$TMP/rows" "$OUT" "$RUN" "$DURATION" "$DT" <<'EOF'
 import json, sys
-tmp, out, run, duration = sys.argv[1], sys.argv[2], sys.argv[3], float(sys.argv[4])
+tmp, out, run, duration, dt = sys.argv[1], sys.argv[2], sys.argv[3], float(sys.argv[4]), float(sys.argv[5])
 rows = [json.loads(line) for line in open(tmp)]
 with open(out, "a") as f:
     for r in rows:
-        f.write(json.dumps({"run": run, **r}) + "\n")
+        f.write(json.dumps({"run": run, "dt": dt, **r}) + "\n")
 end = {(r["code"], r["nu"]): r for r in rows
        if not r.get("summary") and abs(r["t"] - duration) < 1e-6}
 cell = lambda r: ("%.4f / %.3f / %+.3f%% / %.2f%%" % (
     r["rms"], r["max"], r["mean_rho_err_pct"], r["max_rho_err_pct"]) if r else "n/a")
-print(f"State at t = {duration:g} s: rms speed (m/s) / max speed (m/s) / "
+print(f"Fixed step {dt:g} s. State at t = {duration:g} s: rms speed (m/s) / max speed (m/s) / "
       "mean(rho/rho_0 - 1) / max(rho/rho_0 - 1)\n")
 print("| nu (m^2/s) | mu (Pa s) | SPlisHSPlasH DFSPH | Droplet DFSPH |")
 print("|---|---|---|---|")
@@ -96,4 +103,13 @@ print("| nu (m^2/s) | SPlisHSPlasH flow / own | Droplet flow / own |")
 print("|---|---|---|")
 for nu in sorted({nu for _, nu in end}):
     print(f"| {nu:g} | {split(end.get(('splishsplash', nu)))} | {split(end.get(('droplet', nu)))} |")
+region = lambda r: (" / ".join("%.4f (%d)" % (r["own_" + k], r["n_" + k])
+                               for k in ("top", "wall", "bulk"))
+                    if r and "own_top" in r else "n/a")
+print("\nThe particles' own motion by region, r.m.s. (particles): the top 4 cm / the rest within "
+      "h = 0.04 m of a side wall or the floor / the others, m/s:\n")
+print("| nu (m^2/s) | SPlisHSPlasH | Droplet |")
+print("|---|---|---|")
+for nu in sorted({nu for _, nu in end}):
+    print(f"| {nu:g} | {region(end.get(('splishsplash', nu)))} | {region(end.get(('droplet', nu)))} |")
 EOF

@@ -63,22 +63,35 @@ def scales(fluid, n):
         s, m = sums.get(k, ([0.0, 0.0, 0.0], 0))
         sums[k] = ([a + b for a, b in zip(s, v)], m + 1)
     flow = own = 0.0
-    for k, v in zip(keys, vs):
+    # Own motion by region as the example's own_top / own_wall / own_bulk: the top 4 cm,
+    # the rest within h = 0.04 m of a side wall or the floor, the others.
+    ps = [[float(c) for c in fluid.getPosition(i)] for i in range(n)]
+    top = max(p[1] for p in ps) - 0.04
+    regions = [[0.0, 0], [0.0, 0], [0.0, 0]]
+    for k, v, p in zip(keys, vs, ps):
         s, m = sums[k]
         mean = [a / m for a in s]
         flow += sum(a * a for a in mean)
-        own += sum((a - b) ** 2 for a, b in zip(v, mean))
-    return math.sqrt(flow / n), math.sqrt(own / n)
+        own_i = sum((a - b) ** 2 for a, b in zip(v, mean))
+        own += own_i
+        wall = min(0.25 - abs(p[0]), 0.25 - abs(p[2]), p[1] + 0.25)
+        r = 0 if p[1] > top else (1 if wall < 0.04 else 2)
+        regions[r][0] += own_i
+        regions[r][1] += 1
+    by_region = [(math.sqrt(a / max(c, 1)), c) for a, c in regions]
+    return math.sqrt(flow / n), math.sqrt(own / n), by_region
 
 
 def measure(fluid, n):
     v2 = [sum(float(c) ** 2 for c in fluid.getVelocity(i)) for i in range(n)]
     err = [float(fluid.getDensity(i)) / RHO_0 - 1.0 for i in range(n)]
-    flow, own = scales(fluid, n)
+    flow, own, by_region = scales(fluid, n)
     return {
         "rms": math.sqrt(sum(v2) / n),
         "rms_flow": flow,
         "rms_own": own,
+        "own_top": by_region[0][0], "own_wall": by_region[1][0], "own_bulk": by_region[2][0],
+        "n_top": by_region[0][1], "n_wall": by_region[1][1], "n_bulk": by_region[2][1],
         "max": math.sqrt(max(v2)),
         "mean_rho_err_pct": 100.0 * sum(err) / n,
         "max_rho_err_pct": 100.0 * max(err),

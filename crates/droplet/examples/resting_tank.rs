@@ -9,8 +9,10 @@
 //! the particles compressed by more than 5 % are (distance to the nearest wall, 1 cm
 //! bins) and how many particle pairs are closer than 0.2, 0.4, 0.6, 0.8 spacings (pairing).
 //! `SCALES=1` splits the r.m.s. speed into the flow's (the mean velocity of 8 cm cells) and
-//! the particles' own (about that mean), and gives the top 4 cm's and the rest's, and the
-//! mean density error below the top 4 cm.
+//! the particles' own (about that mean), and gives the top 4 cm's and the rest's, the
+//! particles' own motion by region (`own_top`: the top 4 cm; `own_wall`: the rest within a
+//! support radius of a side wall or the floor; `own_bulk`: the others; r.m.s. over each
+//! region's particles, counts after them), and the mean density error below the top 4 cm.
 use droplet::Real;
 
 fn main() {
@@ -124,11 +126,25 @@ max = {hi}
                 let top = x.iter().map(|p| p.y).fold(Real::MIN, Real::max) - 0.04;
                 let (mut flow, mut own, mut upper, mut n_upper, mut lower) =
                     (0.0, 0.0, 0.0, 0, 0.0);
+                // Own motion by region: top 4 cm, within h = 0.04 m of a side wall or the
+                // floor of the 0.5 m box, the rest.
+                let mut regions = [(0.0f64, 0usize); 3];
                 for (p, u) in x.iter().zip(v) {
                     let s = &sum[cell(p)];
                     let mean = s.0 / s.1 as Real;
                     flow += mean.length_squared() as f64;
-                    own += (*u - mean).length_squared() as f64;
+                    let own_i = (*u - mean).length_squared() as f64;
+                    own += own_i;
+                    let wall = (0.25 - p.x.abs()).min(0.25 - p.z.abs()).min(p.y + 0.25);
+                    let region = if p.y > top {
+                        0
+                    } else if wall < 0.04 {
+                        1
+                    } else {
+                        2
+                    };
+                    regions[region].0 += own_i;
+                    regions[region].1 += 1;
                     if p.y > top {
                         upper += u.length_squared() as f64;
                         n_upper += 1;
@@ -147,6 +163,13 @@ max = {hi}
                     }
                 }
                 print!("bulk_rho_err {:+.3}% ", 100.0 * bulk / n_bulk.max(1) as f64);
+                for (name, (sum, count)) in ["own_top", "own_wall", "own_bulk"].iter().zip(regions)
+                {
+                    print!(
+                        "{name} {:.4} ({count}) ",
+                        (sum / count.max(1) as f64).sqrt()
+                    );
+                }
                 print!(
                     "flow {:.4} own {:.4} top4cm {:.4} ({n_upper}) below {:.4} ",
                     (flow / n).sqrt(),
