@@ -2,10 +2,12 @@
 
 Where pair forces act, the SPH pressure is not the mechanical pressure: the interior of an
 Akinci drop sits at several hundred pascal of SPH pressure that balances the cohesion's
-pull. The mechanical (Irving-Kirkwood) pressure of a region is the virial of all pair
-forces on its particles, (1 / 6V) sum_i sum_j x_ij . F_ij: here the pressure force of the
-solver plus akinci2013's cohesion and curvature, recomputed from the state in numpy (brute
-force over pairs). A resting drop in vacuum has p = 2 sigma_m / R inside, which gives the
+pull. The mechanical (Irving-Kirkwood) pressure of a region is the kinetic term of its particles'
+motion, (1 / 3V) sum_i m |v_i - v_mean|^2, plus the virial of all pair forces on its
+particles, (1 / 6V) sum_i sum_j x_ij . F_ij: here the pressure force of the solver plus
+akinci2013's cohesion and curvature, recomputed from the state in numpy (brute force over
+pairs). The kinetic term is negligible in a calm drop (mm/s) and several pascal in an
+inviscid one (0.1 m/s of particle noise: rho v^2 / 3 = 3 Pa). A resting drop in vacuum has p = 2 sigma_m / R inside, which gives the
 model's mechanical surface tension sigma_m.
 
 usage: akinci_pressure.py SOLVER SIGMA SPACING R1,R2,... [DURATION [WINDOW]]
@@ -80,6 +82,7 @@ radius = {R}
         sim.step(20)
         if sim.time > T - W and sim.step_count % 100 == 0:
             x = sim.positions.astype(np.float64); rho = sim.densities.astype(np.float64); p = sim.pressures.astype(np.float64)
+            v = sim.velocities.astype(np.float64)
             c = x.mean(0); rad = np.linalg.norm(x - c, axis=1)
             inner = np.where(rad < 0.6 * R)[0]
             V = m / rho
@@ -113,8 +116,10 @@ radius = {R}
                 F_p = -m * m * (p[inner, None] / rho[inner, None]**2 + p[None, :] / rho[None, :]**2)[..., None] * gp
             Vol = V[inner].sum()
             vir = lambda F: 0.5 * (d * F).sum() / (3 * Vol)
-            samples.append((p[inner].mean(), vir(F_p), vir(F_coh), vir(F_cur)))
+            u = v[inner] - v[inner].mean(0)
+            kinetic = m * (u * u).sum() / (3 * Vol)
+            samples.append((p[inner].mean(), kinetic, vir(F_p), vir(F_coh), vir(F_cur)))
     a = np.array(samples).mean(0)
-    pm = a[1] + a[2] + a[3]
+    pm = a[1] + a[2] + a[3] + a[4]
     sd = np.array(samples)[:, 1:].sum(1).std() / np.sqrt(len(samples))
-    print(f"{solver} R={R} n={len(sim.positions)}: p_SPH={a[0]:.1f} virials: pressure {a[1]:.1f}, cohesion {a[2]:.1f}, curvature {a[3]:.1f} -> mechanical {pm:.2f} Pa (+- {sd:.2f}, {len(samples)} samples); 2 sigma/R = {2*sigma/R:.2f} ({pm/(2*sigma/R):.2f})", flush=True)
+    print(f"{solver} R={R} n={len(sim.positions)}: p_SPH={a[0]:.1f} kinetic {a[1]:.2f}, virials: pressure {a[2]:.1f}, cohesion {a[3]:.1f}, curvature {a[4]:.1f} -> mechanical {pm:.2f} Pa (+- {sd:.2f}, {len(samples)} samples); 2 sigma/R = {2*sigma/R:.2f} ({pm/(2*sigma/R):.2f})", flush=True)
