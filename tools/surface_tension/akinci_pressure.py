@@ -2,13 +2,13 @@
 
 Where pair forces act, the SPH pressure is not the mechanical pressure: the interior of an
 Akinci drop sits at several hundred pascal of SPH pressure that balances the cohesion's
-pull. The mechanical (Irving-Kirkwood) pressure of a region is the kinetic term of its particles'
-motion, (1 / 3V) sum_i m |v_i - v_mean|^2, plus the virial of all pair forces on its
-particles, (1 / 6V) sum_i sum_j x_ij . F_ij: here the pressure force of the solver plus
+pull. The mechanical (Irving-Kirkwood) pressure of a region is the kinetic term of its
+particles' motion, (1 / 3V) sum_i m |v_i - v_mean|^2, plus the virial of all pair forces on
+its particles, (1 / 6V) sum_i sum_j x_ij . F_ij: here the pressure force of the solver plus
 akinci2013's cohesion and curvature, recomputed from the state in numpy (brute force over
 pairs). The kinetic term is negligible in a calm drop (mm/s) and several pascal in an
-inviscid one (0.1 m/s of particle noise: rho v^2 / 3 = 3 Pa). A resting drop in vacuum has p = 2 sigma_m / R inside, which gives the
-model's mechanical surface tension sigma_m.
+inviscid one (0.1 m/s of particle noise: rho v^2 / 3 = 3 Pa). A resting drop in vacuum has
+p = 2 sigma_m / R inside, which gives the model's mechanical surface tension sigma_m.
 
 usage: akinci_pressure.py SOLVER SIGMA SPACING R1,R2,... [DURATION [WINDOW]]
   DURATION (default 1.5 s) at rest, the virials averaged over the last WINDOW (default
