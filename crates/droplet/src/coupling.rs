@@ -63,10 +63,46 @@ pub trait Coupling: Send {
     fn mean(&mut self, n: usize, f: &(dyn Fn(usize) -> f64 + Sync)) -> f64 {
         deterministic_mean(n, f)
     }
+
+    /// [`Coupling::mean`] of the values of `values` (one per slot), as f64.
+    fn mean_of(&mut self, values: &[Real]) -> f64 {
+        self.mean(values.len(), &|i| values[i] as f64)
+    }
 }
 
 /// One process: nothing to exchange (see [`Coupling`]).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Alone;
 
-impl Coupling for Alone {}
+impl Coupling for Alone {
+    /// The same sum as the default, without a call through `dyn Fn` per value (2-3 % of a
+    /// DFSPH step went to those calls in the solves' error means).
+    fn mean_of(&mut self, values: &[Real]) -> f64 {
+        deterministic_mean(values.len(), |i| values[i] as f64)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A coupling that keeps the trait's default `mean_of` (as a decomposed run's does).
+    struct Decomposed;
+    impl Coupling for Decomposed {}
+
+    #[test]
+    fn one_process_averages_a_slice_bit_for_bit_as_the_trait_default() {
+        // Values of very different sizes, so that the order of the sum shows in the bits.
+        let values: Vec<Real> = (0..5000u32)
+            .map(|i| ((i.wrapping_mul(2_654_435_761) >> 8) as Real) * 1e-6 + (i % 7) as Real)
+            .collect();
+        let alone = Alone.mean_of(&values);
+        let default = Decomposed.mean_of(&values);
+        assert_eq!(alone.to_bits(), default.to_bits(), "{alone} vs {default}");
+        let direct = values.iter().map(|&v| v as f64).sum::<f64>() / values.len() as f64;
+        assert!(
+            (alone - direct).abs() <= 1e-12 * direct.abs(),
+            "{alone} vs {direct}"
+        );
+    }
+}

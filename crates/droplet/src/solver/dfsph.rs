@@ -444,7 +444,7 @@ fn jacobi_solve(
                 *q_i = (*q_i + JACOBI_RELAXATION * predicted * alpha[i] / dt2).max(0.0);
             });
         let res: &[Real] = residual;
-        let error = coupling.mean(n, &|i| res[i] as f64) as Real;
+        let error = coupling.mean_of(&res[..n]) as Real;
         report.error = error;
         report.converged = error <= tolerance;
         report.iterations += 1;
