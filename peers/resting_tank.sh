@@ -86,7 +86,7 @@ with open(out, "a") as f:
         f.write(json.dumps({"run": run, "dt": dt, **r}) + "\n")
 end = {(r["code"], r["nu"]): r for r in rows
        if not r.get("summary") and abs(r["t"] - duration) < 1e-6}
-cell = lambda r: ("%.4f / %.3f / %+.3f%% / %.2f%%" % (
+cell = lambda r: ("%.5f / %.3f / %+.3f%% / %.2f%%" % (
     r["rms"], r["max"], r["mean_rho_err_pct"], r["max_rho_err_pct"]) if r else "n/a")
 print(f"Fixed step {dt:g} s. State at t = {duration:g} s: rms speed (m/s) / max speed (m/s) / "
       "mean(rho/rho_0 - 1) / max(rho/rho_0 - 1)\n")

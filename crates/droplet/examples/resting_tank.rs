@@ -179,7 +179,7 @@ max = {hi}
                 );
             }
             println!(
-                "t {:.2} rms {:.4} max {:.3} mean_rho_err {:+.3}% max_err {:.2}% iters {:?} com_y {:.4}",
+                "t {:.2} rms {:.5} max {:.3} mean_rho_err {:+.3}% max_err {:.2}% iters {:?} com_y {:.4}",
                 sim.time(),
                 rms,
                 vmax,
