@@ -22,6 +22,7 @@ usage: akinci_pressure.py SOLVER SIGMA SPACING R1,R2,... [DURATION [WINDOW]]
 import sys
 import numpy as np
 import droplet
+from drops import drop_scene
 
 if len(sys.argv) < 5:
     sys.exit(__doc__)
@@ -45,30 +46,7 @@ def C(r):
     out = np.where(2*r > h, c, 2*c - h**6/64) * norm
     return np.where((r > 0) & (r <= h), out, 0.0)
 for R in radii:
-    text = f"""version = 1
-[simulation]
-particle_spacing = {s}
-support_radius = {h}
-time_step = 5e-4
-[material]
-stiffness = 100.0
-viscosity = {VISCOSITY}
-surface_tension = {sigma}
-surface_tension_method = "akinci2013"
-surface_threshold = {0.3/h}
-[solver]
-pressure = "{solver}"
-sound_speed = 10.0
-max_time_step = 2e-3
-[container]
-size = {max(0.6, 4*R)}
-[gravity]
-mode = "off"
-[[fluid]]
-shape = "sphere"
-center = [0.0, 0.0, 0.0]
-radius = {R}
-"""
+    text = drop_scene(solver, s, R, sigma, VISCOSITY)
     sim = droplet.Scene.from_toml(text).build(threads=2)
     m = sim.particle_mass
     nu = rho0 / m

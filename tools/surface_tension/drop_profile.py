@@ -10,6 +10,7 @@ import os
 import sys
 import numpy as np
 import droplet
+from drops import drop_scene
 
 if len(sys.argv) < 3:
     sys.exit(__doc__)
@@ -17,33 +18,9 @@ s = float(sys.argv[1]); R = float(sys.argv[2])
 T = float(sys.argv[3]) if len(sys.argv) > 3 else 3.0
 solvers = sys.argv[4:] or ["wcsph", "dfsph"]
 VISCOSITY = float(os.environ.get("VISCOSITY", "0.5"))
-h = 2 * s
 shells = {}
 for solver in solvers:
-    text = f"""version = 1
-[simulation]
-particle_spacing = {s}
-support_radius = {h}
-time_step = 5e-4
-[material]
-stiffness = 100.0
-viscosity = {VISCOSITY}
-surface_tension = 1.0
-surface_tension_method = "akinci2013"
-surface_threshold = {0.3/h}
-[solver]
-pressure = "{solver}"
-sound_speed = 10.0
-max_time_step = 2e-3
-[container]
-size = {max(0.6, 4*R)}
-[gravity]
-mode = "off"
-[[fluid]]
-shape = "sphere"
-center = [0.0, 0.0, 0.0]
-radius = {R}
-"""
+    text = drop_scene(solver, s, R, 1.0, VISCOSITY)
     sim = droplet.Scene.from_toml(text).build(threads=2)
     while sim.time < T:
         sim.step(20)
